@@ -44,7 +44,7 @@ def time_serial(rig, samples, forward):
 
 
 def time_parallel(rig, samples, forward, workers):
-    from uqspline.executors import make_executor
+    from uqspline.studies.executors import make_executor
 
     ex = make_executor("processes", n_workers=workers)
     try:

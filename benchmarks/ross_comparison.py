@@ -1,4 +1,4 @@
-"""ROSS comparison of the rotor without splines (issue 3 benchmark; prints figures, asserts nothing).
+"""ROSS comparison of the rotor without splines (a benchmark: prints figures, asserts nothing).
 
     python benchmarks/ross_comparison.py [rig.toml]      # needs the bench extra (ROSS 2.3)
 
@@ -147,7 +147,7 @@ def rotor_without_splines_rig(rig, q_N_per_m: float | None = None):
 def uqspline_systems(model):
     """The prepared systems of the rotor without splines (all couplings rigid), full and reduced,
     plus the all-elastic one that an evaluator needs as its key (it is never used here)."""
-    from uqspline.model import prepare
+    from uqspline.physics.model import prepare
 
     nc = len(model.couplings)
     return {reduced: {(False,) * nc: prepare(model, reduced=reduced), (True,) * nc: prepare(model, (True,) * nc, reduced=reduced)}
@@ -161,7 +161,7 @@ def rigid_system(systems, reduced: bool):
 
 def evaluator(model, systems, reduced: bool, op=None):
     """A StabilityEvaluator of the rotor without splines; checks that every coupling is locked."""
-    from uqspline.model import make_evaluator
+    from uqspline.physics.model import make_evaluator
 
     ev = make_evaluator(model, op, reduced=reduced, systems=systems[reduced])
     lo, hi = model.speed_range_rad_s
@@ -233,7 +233,7 @@ def ross_rotor(rs, model, q_N_per_m: float = 0.0, q_node: int | None = None):
 def ross_index_of(matrices, node_map) -> np.ndarray:
     """ROSS DOF of each uqspline coordinate of a (merged) full-order system: its bending plane
     x–β, i.e. the real parts of w = x + iy and ψ = θy − iθx (ROSS: 6 DOFs x, y, z, α, β, θ)."""
-    from uqspline.rotor import DOF_PER_NODE
+    from uqspline.physics.rotor import DOF_PER_NODE
 
     nodal = np.argmax(matrices.transform, axis=0)  # one nodal DOF each coordinate stands for
     node, kind = np.divmod(nodal, DOF_PER_NODE)
@@ -305,7 +305,7 @@ def ross_threshold(rotor, grid_rad_s: np.ndarray, xtol_rad_s: float) -> tuple[fl
 
 def first_forward_growth(ev):
     """−(log decrement of the first forward whirl mode) at speeds (G,), uqspline's selection."""
-    from uqspline.model import first_forward_log_decrement
+    from uqspline.physics.model import first_forward_log_decrement
 
     return lambda speeds: -first_forward_log_decrement(ev.eigenvalues(np.asarray(speeds, dtype=float))[0])
 
@@ -365,8 +365,8 @@ def compare_with_ross(rig_path=RIG, repeat_uqspline: int = 20, repeat_ross: int 
 
 def _compare(rig_path, repeat_uqspline: int, repeat_ross: int) -> dict:
     import uqspline
-    from uqspline.model import RPM, build_model
-    from uqspline.stability import find_threshold, first_critical_speed, undamped_gyroscopic_frequencies
+    from uqspline.physics.model import RPM, build_model
+    from uqspline.physics.stability import find_threshold, first_critical_speed, undamped_gyroscopic_frequencies
 
     rs, t_import = import_ross()
     rig = uqspline.load_rig(rig_path)
@@ -462,8 +462,8 @@ def _compare(rig_path, repeat_uqspline: int, repeat_ross: int) -> dict:
         out[f"threshold_time_s_uqspline_{label}"] = dt
         out[f"threshold_speed_rpm_uqspline_{label}"] = res.speed_rad_s / RPM if res.speed_rad_s is not None else None
         out[f"threshold_evaluations_uqspline_{label}"] = res.evaluations
-    # The production criterion (all modes, uqspline.model.analyze) for the record.
-    from uqspline.model import analyze
+    # The production criterion (all modes, uqspline.physics.model.analyze) for the record.
+    from uqspline.physics.model import analyze
 
     ev = evaluator(qmodel, qsystems, reduced=True)
     out["threshold_time_s_all_modes_analyze"], res = _median_time(lambda: analyze(ev, grid), repeat_uqspline)

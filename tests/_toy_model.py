@@ -103,8 +103,8 @@ def _main(argv: list[str]) -> None:
     parser.add_argument("--executor", default="serial", choices=["serial", "processes", "dask"])
     args = parser.parse_args(argv)
 
-    from uqspline.evaluate import evaluate
-    from uqspline.store import EvaluationStore
+    from uqspline.studies.evaluate import evaluate
+    from uqspline.studies.store import EvaluationStore
 
     design = toy_design(args.rows).iloc[args.start : args.stop]
     model = functools.partial(toy_model, delay_s=args.delay)

@@ -1,4 +1,4 @@
-"""Calibration of μ, clearance and SFD gas fraction (issue 5): likelihood, surrogate, samplers.
+"""Calibration of μ, clearance and SFD gas fraction: likelihood, surrogate, samplers, study file.
 
 The default tests take about half a minute (one NUTS compile, a small surrogate); the ten-fold
 simulation-based check, SMC through the full model and a whole study are ``slow``.
@@ -6,6 +6,7 @@ simulation-based check, SMC through the full model and a whole study are ``slow`
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -14,8 +15,8 @@ import pytest
 from scipy import stats
 
 import uqspline
-from uqspline import calibration as cal
-from uqspline.calibration_data import CalibrationData, load_calibration_data
+from uqspline.uq import calibration as cal
+from uqspline.uq.calibration.data import CalibrationData, load_calibration_data
 
 RIG = "data/rigs/dai2023.toml"
 
@@ -42,7 +43,7 @@ def surrogate(rig, constants, table4):
                                       sfd_damping_max_N_s_per_m=200.0, seed=3)
     draws = cal.prior_draws(cal.default_priors(), 40, 5)
     metrics, _ = cal.validate_surrogate(sur, rig, constants, table4, draws)
-    return cal.replace(sur, validation=metrics)
+    return replace(sur, validation=metrics)
 
 
 class _FixedThresholds:
@@ -258,8 +259,8 @@ def test_smc_statistics_of_chains_with_unequal_stage_counts_stay_apart():
 
     ragged = az.dict_to_dataset({"s": np.array([[-70.0, -63.3], [-80.0, -71.0, -60.5]], dtype=object)})["s"].values
     square = az.dict_to_dataset({"s": np.array([[-70.0, -14.1], [-80.0, -14.2]], dtype=object)})["s"].values
-    np.testing.assert_array_equal(cal._stages_by_chain(ragged, 2), [[-70.0, -63.3, np.nan], [-80.0, -71.0, -60.5]])
-    np.testing.assert_array_equal(cal._stages_by_chain(square, 2), [[-70.0, -14.1], [-80.0, -14.2]])
+    np.testing.assert_array_equal(cal.samplers._stages_by_chain(ragged, 2), [[-70.0, -63.3, np.nan], [-80.0, -71.0, -60.5]])
+    np.testing.assert_array_equal(cal.samplers._stages_by_chain(square, 2), [[-70.0, -14.1], [-80.0, -14.2]])
 
 
 # --- bad study files ----------------------------------------------------------------------------------
@@ -338,7 +339,7 @@ def test_identification_says_the_x0_law_leaves_the_clearance_at_its_prior(single
 
 def test_posterior_netcdf_is_read_through_group_accessors(tmp_path, single_replication, table4):
     res = single_replication[1][0]
-    back = cal.load_posterior(cal._write_netcdf(res.idata, tmp_path / "posterior.nc"))
+    back = cal.load_posterior(cal.write_posterior(res.idata, tmp_path / "posterior.nc"))
     np.testing.assert_allclose(back["posterior"]["mu"].values, res.idata["posterior"]["mu"].values)
     assert set(cal.PARAMETERS) <= set(back["posterior"].data_vars)
     assert int(back["sample_stats"]["diverging"].sum()) == cal.divergences(res)
@@ -350,7 +351,7 @@ def test_ninety_percent_intervals_cover_prior_drawn_truths_in_seven_of_ten_repli
     sur = cal.fit_threshold_surrogate(rig, constants, n_train=400, friction_max=5.0, sfd_damping_max_N_s_per_m=200.0)
     draws = cal.prior_draws(cal.default_priors(), 100, 5)
     metrics, _ = cal.validate_surrogate(sur, rig, constants, table4, draws)
-    sur = cal.replace(sur, validation=metrics)
+    sur = replace(sur, validation=metrics)
     table = cal.simulation_check(sur, rig, constants, table4, cal.default_priors(), replications=10, seed=2024,
                                  nuts={"draws": 500, "tune": 500, "chains": 2})
     covered = table.groupby("parameter")["covered"].sum()
@@ -373,10 +374,12 @@ def test_smc_through_the_full_model_agrees_with_nuts_on_the_surrogate(rig, const
 
 @pytest.mark.slow
 def test_calibration_study_writes_its_outputs(tmp_path, rig):
+    from uqspline.studies.kinds.calibration import run_calibration_study
+
     config = {"calibration": {"samplers": ["nuts_surrogate", "smc_surrogate"], "nuts": {"draws": 200, "tune": 200, "chains": 2},
                               "smc": {"draws": 200, "chains": 2}, "surrogate": {"n_train": 150, "degree": [1, 2, 3, 4, 5]},
                               "validation_draws": 20, "posterior_check_draws": 10, "no_discrepancy": False}}
-    result = cal.run_calibration_study(config, rig, tmp_path, quiet=True)
+    result = run_calibration_study(config, rig, tmp_path, quiet=True)
     for name in ("posterior_summary.csv", "posterior_nuts_surrogate.nc", "posterior_predictive.csv",
                  "diagnostics.csv", "report/index.html", "figures/posteriors.png"):
         assert (tmp_path / name).exists(), name

@@ -2,7 +2,7 @@
 
 Each rig is written as a TOML file (the path a user takes), read with ``load_rig`` and built with
 ``build_model``; the closed forms are derived in the docstrings. Conventions (complex coordinates,
-``uqspline.rotor``): w = x + iy, forward whirl has a positive whirl frequency, q = Q e^{st}.
+``uqspline.physics.rotor``): w = x + iy, forward whirl has a positive whirl frequency, q = Q e^{st}.
 
 The one-mode ("Jeffcott") rig
 -----------------------------
@@ -33,10 +33,10 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from uqspline.model import RPM, analyze, build_model, make_evaluator
+from uqspline.physics.model import RPM, analyze, build_model, make_evaluator
 from uqspline.rig import load_rig
-from uqspline.rotor import assemble, cowper_shear_coefficient, lateral_dof, undamped_modes
-from uqspline.stability import find_threshold, log_decrement, unbalance_response, undamped_gyroscopic_frequencies
+from uqspline.physics.rotor import assemble, cowper_shear_coefficient, lateral_dof, undamped_modes
+from uqspline.physics.stability import find_threshold, log_decrement, unbalance_response, undamped_gyroscopic_frequencies
 
 # --- the one-mode rig ------------------------------------------------------------------------
 

@@ -1,4 +1,4 @@
-"""Claims about uqspline.designs: reproducible seeds, stratification, factorials, test matrices."""
+"""Claims about uqspline.uq.designs: reproducible seeds, stratification, factorials, test matrices."""
 
 import json
 
@@ -6,8 +6,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from uqspline import designs
-from uqspline.inputs import InputSpace, UncertainParameter
+from uqspline.uq import designs
+from uqspline.uq.inputs import InputSpace, UncertainParameter
 
 
 @pytest.fixture

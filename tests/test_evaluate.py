@@ -16,9 +16,9 @@ import pandas as pd
 import pytest
 from _toy_model import CHUNK_FAILURE_A, CONTEXT, ROW_FAILURE_B, slow_toy_model, toy_design, toy_model
 
-from uqspline.evaluate import EvaluationSummary, evaluate
-from uqspline.executors import make_executor
-from uqspline.store import EvaluationStore
+from uqspline.studies.evaluate import EvaluationSummary, evaluate
+from uqspline.studies.executors import make_executor
+from uqspline.studies.store import EvaluationStore
 
 TOY_SCRIPT = str(Path(__file__).with_name("_toy_model.py"))
 
@@ -91,7 +91,7 @@ def test_a_nan_output_in_an_ok_row_is_returned_and_stored_as_failed(tmp_path):
 
     assert results["status"].tolist() == ["ok", "failed"]
     assert results["message"][1] == (
-        "uqspline.evaluate: model output rejected: missing value (NaN/None) in 'y' for status 'ok' "
+        "uqspline.studies.evaluate: model output rejected: missing value (NaN/None) in 'y' for status 'ok' "
         "(model message: note)"
     )
     assert (counts.done, counts.failed) == (1, 1)

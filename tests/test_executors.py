@@ -8,7 +8,7 @@ import pandas as pd
 import pytest
 from _toy_model import CHUNK_FAILURE_A, thread_report, toy_design, toy_model
 
-from uqspline.executors import WORKER_ATTR, make_executor, run_chunk
+from uqspline.studies.executors import WORKER_ATTR, make_executor, run_chunk
 
 
 def _chunks(design: pd.DataFrame, size: int) -> list[pd.DataFrame]:
@@ -61,7 +61,7 @@ def test_without_isolation_the_whole_chunk_fails_with_the_message():
     assert outputs["message"].str.startswith("ValueError: a > 3.0").all()
 
 
-CONTRACT = "uqspline.executors.ModelContractError: model "
+CONTRACT = "uqspline.studies.executors.ModelContractError: model "
 
 
 @pytest.mark.parametrize(

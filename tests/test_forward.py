@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 
 import uqspline
-from uqspline.executors import make_executor
+from uqspline.studies.executors import make_executor
 from uqspline.rig import RigError
 
 RIG = Path(__file__).parents[1] / "data" / "rigs" / "dai2023.toml"
@@ -109,7 +109,7 @@ def test_clearance_short_name_sets_every_coupling_and_path_sets_one(rig):
     pm = ParameterMap.for_columns(r, ["clearance_m", "couplings.output_end.clearance_m"])
     assert pm.paths["clearance_m"] == ["couplings.turbine_end.clearance_m", "couplings.output_end.clearance_m"]
     assert pm.paths["couplings.output_end.clearance_m"] == ["couplings.output_end.clearance_m"]
-    from uqspline.model import build_model
+    from uqspline.physics.model import build_model
 
     base = build_model(r)
     both = build_model(r.with_overrides({"clearance_m": 1e-4}))
@@ -134,8 +134,8 @@ def test_sfd_gas_fraction_and_supply_pressure_follow_eqs_73_74(rig):
 def test_reduced_campbell_matches_full_order_low_modes(rig):
     """The Campbell diagram is drawn from the reduced model: its lowest whirl frequencies must
     equal the full-order model's."""
-    from uqspline.model import build_model, prepare
-    from uqspline.stability import forward_frequencies
+    from uqspline.physics.model import build_model, prepare
+    from uqspline.physics.stability import forward_frequencies
 
     sysm = prepare(build_model(rig))
     speeds = np.array([500.0, 300.0, 600.0])

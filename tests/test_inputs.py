@@ -1,4 +1,4 @@
-"""Claims about uqspline.inputs: distributions, validation, physical bounds, copula, files."""
+"""Claims about uqspline.uq.inputs: distributions, validation, physical bounds, copula, files."""
 
 import math
 import tomllib
@@ -9,7 +9,7 @@ import pytest
 import scipy.stats
 import tomli_w
 
-from uqspline.inputs import (
+from uqspline.uq.inputs import (
     InputSpace,
     UncertainParameter,
     check_physical_bounds,

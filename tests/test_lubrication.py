@@ -1,4 +1,4 @@
-"""The spline oil-flow → friction curve (uqspline.lubrication) against Fig. 16's ends and its
+"""The spline oil-flow → friction curve (uqspline.physics.lubrication) against Fig. 16's ends and its
 closed form."""
 import math
 
@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from uqspline.lubrication import (
+from uqspline.physics.lubrication import (
     DRY_FRICTION,
     LUBRICATED_FRICTION,
     friction_from_inputs,

@@ -7,10 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from uqspline.model import OperatingPoint, analyze, build_model, make_evaluator, rad_s_to_rpm
+from uqspline.physics.model import OperatingPoint, analyze, build_model, make_evaluator, rad_s_to_rpm
 from uqspline.paper_data import load_coupling_coefficients
 from uqspline.rig import load_rig
-from uqspline.spline import ModelForm, angular_amplitude, coulomb_angular_damping, coulomb_lateral_damping, lateral_amplitude
+from uqspline.physics.spline import ModelForm, angular_amplitude, coulomb_angular_damping, coulomb_lateral_damping, lateral_amplitude
 
 RIG = Path(__file__).parents[1] / "data" / "rigs" / "dai2023.toml"
 PAPER_CRITICAL_RPM = 3268.0

@@ -10,8 +10,9 @@ import pytest
 from matplotlib.colors import LogNorm
 from matplotlib.figure import Figure
 
-from uqspline import plotting, risk
-from uqspline.report import Report
+from uqspline.report import figures as plotting
+from uqspline.uq import risk
+from uqspline.report.page import Report
 
 VOID_ELEMENTS = {"meta", "link", "img", "br", "hr", "input"}
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"

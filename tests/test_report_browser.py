@@ -1,8 +1,9 @@
 """The written report in a real browser: every image loads and the console stays clean."""
 import numpy as np
 
-from uqspline import plotting, risk
-from uqspline.report import Report
+from uqspline.report import figures as plotting
+from uqspline.uq import risk
+from uqspline.report.page import Report
 
 IMAGE_STATE = """
 return Array.from(document.images).map(img => ({

@@ -66,7 +66,7 @@ def test_bad_rig_value_is_refused_naming_field_and_value(tmp_path, path, value, 
 
 
 def _build(p):
-    from uqspline.model import build_model
+    from uqspline.physics.model import build_model
 
     return build_model(load_rig(p))
 

@@ -7,7 +7,7 @@ import pandas as pd
 import pytest
 from scipy import stats
 
-from uqspline import risk
+from uqspline.uq import risk
 
 MEAN_RPM, SD_RPM = 4000.0, 200.0  # threshold ~ Normal(4000, 200) r/min
 P_BELOW_3700 = stats.norm.cdf(-1.5)  # P(threshold < 3700 r/min), exact

@@ -14,7 +14,7 @@ import pandas as pd
 import pytest
 import tomli_w
 
-from uqspline.risk_study import RUNS_FILE, risk_kind
+from uqspline.studies.kinds.risk import RUNS_FILE, risk_kind
 from uqspline.studies import KINDS, StudyError, load_study, run_study, with_kind
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -279,7 +279,7 @@ def test_parsed_toml_and_loaded_study_give_the_same_report_numbers(known_answer,
     import tomllib
 
     from uqspline import load_rig
-    from uqspline.risk_study import run_risk_study
+    from uqspline.studies.kinds.risk import run_risk_study
 
     path, _, outcome = known_answer
     config = tomllib.loads(path.read_text())

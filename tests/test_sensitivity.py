@@ -1,4 +1,4 @@
-"""Claims about uqspline.sensitivity on analytic models wrapped as forward functions."""
+"""Claims about uqspline.uq.sensitivity on analytic models wrapped as forward functions."""
 
 import math
 
@@ -7,8 +7,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from uqspline import sensitivity as sa
-from uqspline.inputs import InputSpace, UncertainParameter
+from uqspline.uq import sensitivity as sa
+from uqspline.uq.inputs import InputSpace, UncertainParameter
 
 matplotlib.use("Agg")
 

@@ -21,8 +21,8 @@ import scipy.stats
 import tomli_w
 
 import uqspline
-from uqspline import sensitivity_study as ss
-from uqspline.surrogate import PolynomialChaos
+from uqspline.studies.kinds import sensitivity as ss
+from uqspline.uq.surrogate import PolynomialChaos
 
 RIG_PATH = Path(__file__).resolve().parents[1] / "data" / "rigs" / "dai2023.toml"
 SLIP_THRESHOLD_NM = 0.48  # both couplings of the reference rig (§3.3)

@@ -1,10 +1,10 @@
-"""Tests of uqspline.sfd: short-bearing SFD damping, oil viscosity, gas ingestion (Eqs. 73-74)."""
+"""Tests of uqspline.physics.sfd: short-bearing SFD damping, oil viscosity, gas ingestion (Eqs. 73-74)."""
 
 import numpy as np
 import pytest
 from scipy.integrate import simpson
 
-from uqspline.sfd import (
+from uqspline.physics.sfd import (
     ISO_VG32_TURBINE_OIL,
     MIL_PRF_23699_OIL,
     STANDARD_ATMOSPHERE_PA,

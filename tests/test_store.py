@@ -19,13 +19,13 @@ import pytest
 from _toy_model import CONTEXT as TOY_CONTEXT
 from _toy_model import toy_design
 
-from uqspline.atomic import (
+from uqspline.util.atomic import (
     atomic_write_bytes,
     atomic_write_dataframe,
     atomic_write_json,
     atomic_write_text,
 )
-from uqspline.store import (
+from uqspline.studies.store import (
     EvaluationStore,
     canonical_json,
     evaluation_keys,

@@ -25,7 +25,7 @@ from hypothesis import strategies as st
 
 from uqspline import cli
 from uqspline.forward import forward
-from uqspline.lubrication import friction_from_oil_flow
+from uqspline.physics.lubrication import friction_from_oil_flow
 from uqspline.paper_data import load_statements
 from uqspline.rig import load_rig
 from uqspline.studies import (
@@ -387,17 +387,17 @@ def test_a_missing_study_file_exits_2(tmp_path, capsys):
 
 
 def test_the_command_line_overrides_the_execution_table():
-    from uqspline.studies import ExecutionSpec, _resolve_execution
+    from uqspline.studies.runner import ExecutionSpec, resolve_execution
 
     study = ExecutionSpec("processes", workers=2)
-    assert _resolve_execution(study, None, None, None) == study
-    assert _resolve_execution(study, "dask", None, None) == ExecutionSpec("dask", workers=2)  # a LocalCluster of 2
-    assert _resolve_execution(study, "serial", None, None) == ExecutionSpec("serial")
+    assert resolve_execution(study, None, None, None) == study
+    assert resolve_execution(study, "dask", None, None) == ExecutionSpec("dask", workers=2)  # a LocalCluster of 2
+    assert resolve_execution(study, "serial", None, None) == ExecutionSpec("serial")
     remote = ExecutionSpec("dask", scheduler="tcp://head:8786")
-    assert _resolve_execution(remote, None, None, None) == remote
-    assert _resolve_execution(remote, None, 3, None) == ExecutionSpec("dask", workers=3)  # --workers: LocalCluster
-    assert _resolve_execution(remote, "processes", None, None) == ExecutionSpec("processes")
-    assert _resolve_execution(ExecutionSpec("serial"), None, None, "tcp://h:1") == ExecutionSpec("dask", scheduler="tcp://h:1")
+    assert resolve_execution(remote, None, None, None) == remote
+    assert resolve_execution(remote, None, 3, None) == ExecutionSpec("dask", workers=3)  # --workers: LocalCluster
+    assert resolve_execution(remote, "processes", None, None) == ExecutionSpec("processes")
+    assert resolve_execution(ExecutionSpec("serial"), None, None, "tcp://h:1") == ExecutionSpec("dask", scheduler="tcp://h:1")
 
 
 def test_command_line_executor_combinations_that_cannot_work_are_refused(tmp_path, capsys):
@@ -437,9 +437,9 @@ def test_a_registered_kind_receives_the_study_and_a_missing_module_fails_only_it
 
 def test_the_registry_lists_the_later_kinds_and_imports_a_kind_module_only_to_run_it():
     assert {"sweep", "paper_figures", "sensitivity", "surrogate", "calibration", "risk"} <= set(KINDS)
-    assert KINDS["paper_figures"].module == "uqspline.paper_figures"
+    assert KINDS["paper_figures"].module == "uqspline.studies.kinds.paper_figures"
     probe = ("import sys, uqspline.studies as s; s.load_study(sys.argv[1]); "
-             "print('uqspline.paper_figures' in sys.modules)")
+             "print('uqspline.studies.kinds.paper_figures' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", probe, str(REPO / "studies" / "sweep_example.toml")],
                          capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"

@@ -1,4 +1,4 @@
-"""Claims about uqspline.surrogate on analytic functions with known moments and indices."""
+"""Claims about uqspline.uq.surrogate on analytic functions with known moments and indices."""
 
 import json
 import math
@@ -8,10 +8,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from uqspline import designs
-from uqspline import surrogate as sg
-from uqspline.inputs import InputSpace, UncertainParameter
-from uqspline.sensitivity import CensoredOutputError, ModelEvaluationError
+from uqspline.uq import designs
+from uqspline.uq import surrogate as sg
+from uqspline.uq.inputs import InputSpace, UncertainParameter
+from uqspline.uq.sensitivity import CensoredOutputError, ModelEvaluationError
 
 matplotlib.use("Agg")
 

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from uqspline.tooth import (
+from uqspline.physics.tooth import (
     SplineGeometry,
     involute_tooth_profile,
     mating_internal_spline,

@@ -5,7 +5,7 @@ The deterministic model follows Dai et al., Mechanism and Machine Theory 181 (20
 """
 __version__ = "0.1.0"
 
-from .rig import Rig, RigError, load_rig  # noqa: E402
-from .forward import forward  # noqa: E402
+from uqspline.rig import Rig, RigError, load_rig  # noqa: E402
+from uqspline.forward import forward  # noqa: E402
 
 __all__ = ["Rig", "RigError", "load_rig", "forward", "__version__"]

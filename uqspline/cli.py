@@ -44,15 +44,15 @@ def parse_assignment(text: str) -> tuple[str, object]:
 
 
 def _analyze(args) -> int:
-    from .blas import single_blas_thread
+    from uqspline.util.blas import single_blas_thread
 
     return single_blas_thread(_analyze_rig)(args)
 
 
 def _analyze_rig(args) -> int:
-    from . import analyses
-    from .model import analyze, build_model, make_evaluator
-    from .rig import load_rig
+    from uqspline.physics import analyses
+    from uqspline.physics.model import analyze, build_model, make_evaluator
+    from uqspline.rig import load_rig
 
     rig = load_rig(args.rig)
     overrides = dict(parse_assignment(s) for s in args.set or [])
@@ -88,9 +88,10 @@ def _analyze_rig(args) -> int:
 
 def _write_analysis(out: Path, evaluator, result, info) -> None:
     """Compute every table and figure first, then write them (atomically, one by one)."""
-    from . import analyses, rig_figures
-    from .atomic import atomic_write_dataframe, atomic_write_json
-    from .plotting import save_figure
+    from uqspline.physics import analyses
+    from uqspline.report import rig_figures
+    from uqspline.util.atomic import atomic_write_dataframe, atomic_write_json
+    from uqspline.report.figures import save_figure
 
     import matplotlib.pyplot as plt
 
@@ -120,14 +121,14 @@ def _write_analysis(out: Path, evaluator, result, info) -> None:
 
 
 def _run(args) -> int:
-    from .studies import run_study
+    from uqspline.studies import run_study
 
     run_study(args.study, executor=args.executor, workers=args.workers, scheduler=args.scheduler, quiet=args.quiet)
     return 0
 
 
 def _status(args) -> int:
-    from .studies import study_status
+    from uqspline.studies import study_status
 
     status = study_status(args.study)
     if args.json:
@@ -138,7 +139,7 @@ def _status(args) -> int:
 
 
 def _report(args) -> int:
-    from .studies import run_study
+    from uqspline.studies import run_study
 
     run_study(args.study, executor=args.executor, workers=args.workers, scheduler=args.scheduler, quiet=args.quiet,
               report=True)

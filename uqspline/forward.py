@@ -56,12 +56,12 @@ from typing import Any, Mapping
 import numpy as np
 import pandas as pd
 
-from .model import (
+from uqspline.physics.model import (
     OperatingPoint, OperatingPoints, RigModel, analyze_batch, build_model, make_evaluator, prepare_systems,
     rad_s_to_rpm,
 )
-from .blas import single_blas_thread
-from .rig import Rig, RigError, expand_name, load_rig
+from uqspline.util.blas import single_blas_thread
+from uqspline.rig import Rig, RigError, expand_name, load_rig
 
 # Dotted paths whose change does not need a new assembly (they enter the operating point).
 _FAST_EXACT = {

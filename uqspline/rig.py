@@ -2,7 +2,7 @@
 
 A rig file is read into a plain nested dict (``Rig.data``), validated completely (every unknown
 key, wrong type, NaN or out-of-range value is refused with the dotted path of the field and its
-value), and converted into frozen physics objects by :mod:`uqspline.model`. Overrides address
+value), and converted into frozen physics objects by :mod:`uqspline.physics.model`. Overrides address
 either a short name (``mu``, ``torque_Nm``, ``clearance_m`` — every coupling —,
 ``sfd_gas_fraction``, ``sfd_supply_pressure_Pa``, ``sfd_damping_N_s_per_m``) or a dotted path
 into the file (``couplings.turbine_end.clearance_m``, ``bearings.b1.stiffness_N_per_m``).
@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
-from .spline import AMPLITUDE_LAWS, DAMPING_LAWS, LOCKED_COUPLINGS, MU_RANGE, OMEGA_REFERENCES, OMEGA_UNITS, SLIP_CRITERIA
+from uqspline.physics.spline import AMPLITUDE_LAWS, DAMPING_LAWS, LOCKED_COUPLINGS, MU_RANGE, OMEGA_REFERENCES, OMEGA_UNITS, SLIP_CRITERIA
 
 
 class RigError(ValueError):

@@ -1,0 +1,456 @@
+"""From a rig file to a stability analysis: the deterministic model of the paper.
+
+:func:`build_model` (:mod:`uqspline.physics.assembly`) turns a validated
+:class:`uqspline.rig.Rig` into physics objects (:class:`RigModel`): the finite-element rotor, the
+spline couplings, the SFD and the model-form options. :func:`prepare` assembles (and optionally
+reduces) the matrices once: the explicit, reusable expensive object. :class:`OperatingPoint` holds the quantities that change per sample
+without touching the matrices (μ, T, clearances, SFD damping, cross-coupling Q), and
+:func:`analyze` computes the first critical speed, the threshold speed of instability, γ, the
+locked state and the stability margin.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Mapping
+
+import numpy as np
+
+from uqspline.physics.assembly import (RPM, OperatingPoint, RigModel, SFDModel, build_model, rad_s_to_rpm,
+                                       rpm_to_rad_s)
+from uqspline.physics.reduction import ritz_basis
+from uqspline.physics.rotor import RotorMatrices, StateBasis, assemble, lateral_dof
+from uqspline.physics.spline import friction_coefficients
+from uqspline.util.blas import single_blas_thread
+
+__all__ = ["NEUTRAL_TOLERANCE", "OperatingPoint", "OperatingPoints", "PreparedSystem", "RPM", "RigModel", "SFDModel",
+           "StabilityEvaluator", "StabilityResult", "analyze", "analyze_batch", "build_model",
+           "first_forward_log_decrement", "make_evaluator", "mode_report", "prepare", "prepare_systems",
+           "rad_s_to_rpm", "rpm_to_rad_s"]
+
+NEUTRAL_TOLERANCE = 1e-9  # Re λ must exceed this fraction of |λ| to count as unstable
+from uqspline.physics.stability import eigen_decomposition, find_thresholds, first_critical_speed, log_decrement, strain_energy_shares
+
+
+@dataclass(frozen=True)
+class PreparedSystem:
+    """Assembled matrices of one coupling state (which couplings are rigid), full and reduced.
+
+    ``damper_*`` is the SFD's unit projector and ``cross_*`` those of the cross-couplings: a
+    sample's SFD damping and Q values enter as multiples of them, without reassembly.
+    ``first_critical_speed_rad_s`` is computed once here (it does not depend on μ, T, clearance
+    or SFD damping). ``basis_full``/``basis_reduced`` express Eq. 58 for batched evaluation.
+    """
+
+    rigid: tuple[bool, ...]
+    full: RotorMatrices
+    reduced: RotorMatrices | None
+    damper_full: np.ndarray
+    damper_reduced: np.ndarray | None
+    cross_full: tuple[np.ndarray, ...]
+    cross_reduced: tuple[np.ndarray, ...]
+    first_critical_speed_rad_s: float
+    basis_full: StateBasis = field(repr=False, default=None)
+    basis_reduced: StateBasis | None = field(repr=False, default=None)
+
+    def matrices(self, op: "OperatingPoint", reduced: bool = True) -> RotorMatrices:
+        """The matrices with this sample's SFD damping and Q values in place."""
+        use_reduced = reduced and self.reduced is not None
+        base = self.reduced if use_reduced else self.full
+        damper = self.damper_reduced if use_reduced else self.damper_full
+        cross = self.cross_reduced if use_reduced else self.cross_full
+        Q = sum((q * P for q, P in zip(op.cross_coupling_N_per_m, cross)), np.zeros_like(base.stiffness))
+        return replace(base, damping=base.damping + op.sfd_damping_N_s_per_m * damper, cross_coupling=Q)
+
+    def basis(self, reduced: bool = True) -> StateBasis:
+        """The state-matrix basis of the reduced model (``reduced``) or the full one; a system
+        prepared with ``reduced=True`` builds the full-order basis afresh on request."""
+        if reduced and self.basis_reduced is not None:
+            return self.basis_reduced
+        if self.basis_full is not None:
+            return self.basis_full
+        return StateBasis.from_matrices(self.full, self.damper_full, self.cross_full)
+
+
+def prepare(model: RigModel, rigid: tuple[bool, ...] | None = None, reduced: bool = True) -> PreparedSystem:
+    """Assemble the rotor for one coupling state and build its reduced-order model."""
+    rigid = tuple(rigid) if rigid is not None else (False,) * len(model.couplings)
+    rotor_with_sfd = model.rotor
+    if model.sfd is not None:
+        from uqspline.physics.rotor import Damper
+
+        rotor_with_sfd = replace(model.rotor, dampers=(Damper(model.sfd.node, 1.0, "sfd"),))
+    full0 = assemble(model.rotor, rigid)
+    T = full0.transform
+    n_full = T.shape[0]
+
+    def unit_lateral(node: int) -> np.ndarray:
+        e = np.zeros(n_full)
+        e[lateral_dof(node)] = 1.0
+        v = T.T @ e
+        return np.outer(v, v)
+
+    damper_full = unit_lateral(model.sfd.node) if model.sfd is not None else np.zeros_like(full0.mass)
+    cross_full = tuple(unit_lateral(q.node) for q in model.rotor.cross_couplings)
+    full = replace(full0, cross_coupling=np.zeros_like(full0.mass))
+    red = damper_red = None
+    cross_red: tuple[np.ndarray, ...] = ()
+    if reduced:
+        B = ritz_basis(full, rotor_with_sfd, model.reduced_modes)
+        red = full.project(B)
+        damper_red = B.T @ damper_full @ B
+        cross_red = tuple(B.T @ P @ B for P in cross_full)
+    wn = first_critical_speed(red if red is not None else full, upper_rad_s=max(model.speed_range_rad_s[1] * 3, 1.0))
+    return PreparedSystem(
+        rigid, full, red, damper_full, damper_red, cross_full, cross_red, wn,
+        # Only the model that will be evaluated gets its (costly for the full model) basis.
+        basis_full=StateBasis.from_matrices(full, damper_full, cross_full) if red is None else None,
+        basis_reduced=StateBasis.from_matrices(red, damper_red, cross_red) if red is not None else None,
+    )
+
+
+# --- batched operating points and evaluation -----------------------------------------------
+
+@dataclass(frozen=True)
+class OperatingPoints:
+    """A batch of S operating points as arrays: mu (S,), torque_Nm (S,), clearances_m (S, nc),
+    sfd_damping_N_s_per_m (S,), cross_coupling_N_per_m (S, nq)."""
+
+    mu: np.ndarray
+    torque_Nm: np.ndarray
+    clearances_m: np.ndarray
+    sfd_damping_N_s_per_m: np.ndarray
+    cross_coupling_N_per_m: np.ndarray
+
+    @classmethod
+    def of(cls, points) -> "OperatingPoints":
+        points = list(points)
+        nq = len(points[0].cross_coupling_N_per_m) if points else 0
+        nc = len(points[0].clearances_m) if points else 0
+        return cls(
+            np.array([p.mu for p in points], dtype=float),
+            np.array([p.torque_Nm for p in points], dtype=float),
+            np.array([p.clearances_m for p in points], dtype=float).reshape(len(points), nc),
+            np.array([p.sfd_damping_N_s_per_m for p in points], dtype=float),
+            np.array([p.cross_coupling_N_per_m for p in points], dtype=float).reshape(len(points), nq),
+        )
+
+    def __len__(self) -> int:
+        return self.mu.shape[0]
+
+    def take(self, rows) -> "OperatingPoints":
+        rows = np.asarray(rows)
+        return OperatingPoints(self.mu[rows], self.torque_Nm[rows], self.clearances_m[rows],
+                               self.sfd_damping_N_s_per_m[rows], self.cross_coupling_N_per_m[rows])
+
+
+@dataclass(frozen=True)
+class StabilityEvaluator:
+    """Eigenvalues of a batch of samples (operating points) of one rig, at any speeds.
+
+    Holds the prepared systems it needs (one per coupling state that occurs: with
+    ``locked_coupling = "rigid"`` a locked coupling changes the structure). Speeds are passed
+    as arrays of shape (S, G) — or (G,), the same speeds for every sample — and results come
+    back with shape (S, G, ...).
+    """
+
+    model: RigModel
+    ops: OperatingPoints
+    systems: Mapping[tuple[bool, ...], PreparedSystem]
+    reduced: bool = True
+    whirl_iterations: int = 30
+
+    @property
+    def op(self) -> OperatingPoint:
+        """The first operating point (the only one of a single-sample evaluator)."""
+        o = self.ops
+        return OperatingPoint(float(o.mu[0]), float(o.torque_Nm[0]), tuple(o.clearances_m[0]),
+                              float(o.sfd_damping_N_s_per_m[0]), tuple(o.cross_coupling_N_per_m[0]))
+
+    @property
+    def elastic(self) -> PreparedSystem:
+        return self.systems[(False,) * len(self.model.couplings)]
+
+    @property
+    def first_critical_speed_rad_s(self) -> float:
+        return self.elastic.first_critical_speed_rad_s
+
+    def _system_for(self, locked_row: tuple[bool, ...]) -> PreparedSystem:
+        if self.model.form.locked_coupling != "rigid":
+            return self.elastic
+        key = tuple(bool(x) for x in locked_row)
+        if key not in self.systems:
+            raise KeyError(f"no prepared system for coupling state {key}")
+        return self.systems[key]
+
+    def _speeds(self, speeds, rows):
+        speeds = np.asarray(speeds, dtype=float)
+        n = len(self.ops) if rows is None else len(rows)
+        return np.broadcast_to(speeds if speeds.ndim == 2 else speeds[None, :], (n, np.shape(speeds)[-1]))
+
+    def coefficients(self, speeds, reference, rows=None):
+        """CL, CA, γ and locked of every coupling: arrays (S, G, nc)."""
+        speeds = self._speeds(speeds, rows)
+        ops = self.ops if rows is None else self.ops.take(rows)
+        ref = np.broadcast_to(np.asarray(reference, dtype=float), speeds.shape) if np.ndim(reference) else reference
+        mu, torque = ops.mu[:, None], ops.torque_Nm[:, None]
+        out = [[], [], [], []]
+        for k, c in enumerate(self.model.couplings):
+            t = friction_coefficients(c, self.model.form, mu, torque, speeds, ref, clearance_m=ops.clearances_m[:, k, None])
+            for lst, arr in zip(out, (t.lateral_damping_N_s_per_m, t.angular_damping_N_m_s_per_rad,
+                                      t.friction_torque_ratio, t.locked)):
+                lst.append(np.broadcast_to(arr, speeds.shape))
+        nc = len(self.model.couplings)
+        if nc == 0:
+            z = np.zeros(speeds.shape + (0,))
+            return z, z, z, z.astype(bool)
+        return tuple(np.stack(lst, axis=-1) for lst in out)
+
+    def eigenvalues(self, speeds, rows=None) -> np.ndarray:
+        """Eigenvalues (S, G, 2n), sorted by imaginary part; the ω reference is wn or the whirl
+        frequency of the least stable forward mode (``model.form.omega_reference``)."""
+        speeds = self._speeds(speeds, rows)
+        wn = self.first_critical_speed_rad_s
+        if self.model.form.omega_reference == "whirl":
+            return self._eigenvalues_whirl(speeds, wn, rows)
+        cl, ca, _, locked = self.coefficients(speeds, wn, rows)
+        return self._eigs(speeds, cl, ca, locked, rows)
+
+    def _eigs(self, speeds, cl, ca, locked, rows):
+        ops = self.ops if rows is None else self.ops.take(rows)
+        S, G = speeds.shape
+        rep = lambda a: np.repeat(a, G, axis=0)  # noqa: E731  per-sample values on every speed row
+        flat_speed = speeds.reshape(-1)
+        flat_cl, flat_ca = cl.reshape(S * G, -1), ca.reshape(S * G, -1)
+        c_sfd, q = rep(ops.sfd_damping_N_s_per_m), rep(ops.cross_coupling_N_per_m)
+        if self.model.form.locked_coupling != "rigid" or not locked.any():
+            D = self.elastic.basis(self.reduced).state_matrices(flat_speed, flat_cl, flat_ca, c_sfd, q)
+            lam = np.linalg.eigvals(D)
+        else:
+            flat_locked = locked.reshape(S * G, -1)
+            lam = np.full((S * G, self.elastic.basis(self.reduced).constant.shape[0]), np.nan + 0j)
+            for pat in {tuple(r) for r in flat_locked}:
+                idx = np.flatnonzero((flat_locked == np.array(pat)).all(axis=1))
+                basis = self._system_for(pat).basis(self.reduced)
+                part = np.linalg.eigvals(basis.state_matrices(flat_speed[idx], flat_cl[idx], flat_ca[idx], c_sfd[idx], q[idx]))
+                lam[idx, : part.shape[1]] = part
+        lam = np.take_along_axis(lam, np.argsort(np.where(np.isfinite(lam), lam.imag, np.inf), axis=-1), axis=-1)
+        return lam.reshape(S, G, -1)
+
+    def _eigenvalues_whirl(self, speeds, wn, rows):
+        """ω = |Ω − ωr| with ωr the whirl frequency of the least stable forward mode: fixed-point
+        iteration per (sample, speed), from ωr = wn, stopped at 1e-6 relative change."""
+        ref = np.full(speeds.shape, wn)
+        lam = None
+        for _ in range(self.whirl_iterations):
+            cl, ca, _, locked = self.coefficients(speeds, ref, rows)
+            lam = self._eigs(speeds, cl, ca, locked, rows)
+            fwd = np.where(np.isfinite(lam) & (lam.imag > 0), lam.real, -np.inf)
+            k = np.argmax(fwd, axis=-1)
+            new = np.take_along_axis(lam, k[..., None], axis=-1)[..., 0].imag
+            if np.all(np.abs(new - ref) <= 1e-6 * np.maximum(np.abs(ref), 1.0)):
+                break
+            ref = new
+        return lam
+
+    def growth(self, speeds, rows=None) -> np.ndarray:
+        """Largest real part (1/s) at each (sample, speed), less ``NEUTRAL_TOLERANCE``·|λ|.
+
+        The offset keeps a neutrally stable mode (an undamped rotor without friction has
+        Re λ = 0 exactly, ±1e-12 after rounding) from counting as unstable.
+        """
+        lam = self.eigenvalues(speeds, rows)
+        return np.nanmax(np.where(np.isfinite(lam), lam.real - NEUTRAL_TOLERANCE * np.abs(lam), -np.inf), axis=-1)
+
+    def scan_grid(self) -> np.ndarray:
+        """Scan grid: uniform at the rig's scan step, plus points close to wn on both sides where
+        the Coulomb coefficients are singular and thresholds start (§3.1)."""
+        lo, hi = self.model.speed_range_rad_s
+        n = max(int(np.ceil((hi - lo) / self.model.scan_step_rad_s)), 2)
+        grid = np.linspace(lo, hi, n + 1)
+        wn = self.first_critical_speed_rad_s
+        if np.isfinite(wn) and lo < wn < hi:
+            offs = np.array([1e-3, 1e-2])
+            near = np.concatenate([wn * (1 - offs), wn * (1 + offs)])
+            grid = np.concatenate([grid, near[(near > lo) & (near < hi)]])
+        grid = np.unique(grid)
+        return grid[grid > 0]
+
+
+def make_evaluator(model: RigModel, op=None, reduced: bool = True,
+                   systems: Mapping[tuple[bool, ...], PreparedSystem] | None = None) -> StabilityEvaluator:
+    """An evaluator for one operating point (default: the rig's own) or a batch
+    (:class:`OperatingPoints` or a list of :class:`OperatingPoint`), with the prepared systems
+    its model form needs (built here unless given)."""
+    if op is None:
+        ops = OperatingPoints.of([model.operating_point()])
+    elif isinstance(op, OperatingPoints):
+        ops = op
+    elif isinstance(op, OperatingPoint):
+        ops = OperatingPoints.of([op])
+    else:
+        ops = OperatingPoints.of(op)
+    return StabilityEvaluator(model, ops, systems if systems is not None else prepare_systems(model, reduced), reduced)
+
+
+def prepare_systems(model: RigModel, reduced: bool = True) -> dict[tuple[bool, ...], PreparedSystem]:
+    """The prepared systems a model form needs: the elastic one, plus one per combination of
+    rigid couplings when ``locked_coupling = "rigid"``."""
+    nc = len(model.couplings)
+    systems = {(False,) * nc: prepare(model, reduced=reduced)}
+    if model.form.locked_coupling == "rigid":
+        import itertools
+
+        for pat in itertools.product((False, True), repeat=nc):
+            if any(pat):
+                systems[pat] = prepare(model, pat, reduced=reduced)
+    return systems
+
+
+@dataclass(frozen=True)
+class StabilityResult:
+    """Deterministic result of one rig at one operating point (speeds in rad/s, SI).
+
+    status : 'ok' (a threshold in the range), 'stable_in_range', or 'locked' (stable because every
+    coupling sticks at every speed of the range).
+    whirl_frequency_rad_s : of the unstable mode just above the threshold; when there is none,
+    of the first forward mode at the upper end of the range.
+    """
+
+    first_critical_speed_rad_s: float
+    threshold_speed_rad_s: float | None
+    whirl_frequency_rad_s: float
+    friction_torque_ratio: tuple[float, ...]  # per coupling, at the threshold (or at wn) speed
+    locked: tuple[bool, ...]
+    stability_margin_log_dec: float
+    min_log_decrement: float
+    growth_at_operating_1_per_s: float
+    status: str
+    evaluations: int
+    scan_speeds_rad_s: np.ndarray = field(repr=False)
+    scan_growth_1_per_s: np.ndarray = field(repr=False)
+
+    @property
+    def whirl_ratio(self) -> float | None:
+        """ωr/Ω of the unstable mode at the threshold (None when stable in range)."""
+        if self.threshold_speed_rad_s is None:
+            return None
+        return self.whirl_frequency_rad_s / self.threshold_speed_rad_s
+
+
+def first_forward_log_decrement(lam: np.ndarray) -> np.ndarray:
+    """Log decrement of the first forward whirl mode: the lowest-frequency underdamped
+    (|Re λ| < Im λ) forward eigenvalue in each row of ``lam`` (..., 2n).
+
+    This is the mode the spline friction destabilises (forward whirl below the running speed).
+    The overdamped relative-motion modes of the stiff, heavily damped couplings and the backward
+    modes are excluded; an undamped mode elsewhere in the rotor (the paper's bearings carry no
+    damping) would otherwise pin the smallest log decrement at zero.
+    """
+    ok = np.isfinite(lam) & (lam.imag > 0) & (np.abs(lam.real) < lam.imag)
+    freq = np.where(ok, lam.imag, np.inf)
+    k = np.argmin(freq, axis=-1)
+    chosen = np.take_along_axis(lam, k[..., None], axis=-1)[..., 0]
+    return np.where(np.isfinite(np.min(freq, axis=-1)), log_decrement(chosen), np.nan)
+
+
+@single_blas_thread
+def analyze_batch(evaluator: StabilityEvaluator, grid: np.ndarray | None = None) -> list[StabilityResult]:
+    """First critical speed, threshold speed of instability, γ, locked state and stability margin
+    of every sample of the evaluator (one batched search, :func:`find_thresholds`).
+
+    The stability margin is the logarithmic decrement of the first forward whirl mode at the
+    maximum operating speed (:func:`first_forward_log_decrement`; negative: unstable there):
+    smooth in the parameters, unlike the threshold speed, which jumps to "none" when the rotor
+    becomes stable in the whole range. ``min_log_decrement`` is the smallest over all modes.
+    """
+    model = evaluator.model
+    S = len(evaluator.ops)
+    wn = evaluator.first_critical_speed_rad_s
+    lo, hi = model.speed_range_rad_s
+    grid = evaluator.scan_grid() if grid is None else np.asarray(grid, dtype=float)
+    search = find_thresholds(lambda sp, rows: evaluator.growth(sp, rows), grid, S, xtol_rad_s=model.threshold_tolerance_rad_s)
+    th = search.speed_rad_s
+    found = np.isfinite(th)
+    # Eigenvalues at the operating speed, just above the threshold, and at the top of the range.
+    probe = np.where(found, np.minimum(th + model.threshold_tolerance_rad_s, hi), hi)
+    lam = evaluator.eigenvalues(np.stack([np.full(S, model.max_operating_speed_rad_s), probe], axis=1))
+    lam_op, lam_probe = lam[:, 0], lam[:, 1]
+    margin = first_forward_log_decrement(lam_op)
+    min_logdec = np.nanmin(np.where(np.isfinite(lam_op), log_decrement(lam_op), np.inf), axis=1)
+    growth_op = np.nanmax(np.where(np.isfinite(lam_op), lam_op.real, -np.inf), axis=1)
+    k = np.nanargmax(np.where(np.isfinite(lam_probe), lam_probe.real, -np.inf), axis=1)
+    whirl = lam_probe[np.arange(S), k].imag
+    # No threshold: report the first forward mode at the top of the range instead of whatever
+    # (possibly undamped, high-frequency) mode has the largest real part there.
+    ok = np.isfinite(lam_probe) & (lam_probe.imag > 0) & (np.abs(lam_probe.real) < lam_probe.imag)
+    first_fwd = np.min(np.where(ok, lam_probe.imag, np.inf), axis=1)
+    whirl = np.where(found | ~np.isfinite(first_fwd), whirl, first_fwd)
+    ref = np.where(found, th, wn if (np.isfinite(wn) and lo <= wn <= hi) else hi)
+    _, _, gamma, locked = evaluator.coefficients(ref[:, None], wn)
+    _, _, _, locked_grid = evaluator.coefficients(grid, wn)
+    slip_possible = model.form.slip_criterion != "none"
+    results = []
+    for i in range(S):
+        if found[i]:
+            status = "ok"
+        else:
+            status = "locked" if slip_possible and locked_grid[i].all() else "stable_in_range"
+        results.append(StabilityResult(
+            first_critical_speed_rad_s=wn,
+            threshold_speed_rad_s=float(th[i]) if found[i] else None,
+            whirl_frequency_rad_s=float(whirl[i]),
+            friction_torque_ratio=tuple(float(g) for g in gamma[i, 0]),
+            locked=tuple(bool(x) for x in locked[i, 0]),
+            stability_margin_log_dec=float(margin[i]),
+            min_log_decrement=float(min_logdec[i]),
+            growth_at_operating_1_per_s=float(growth_op[i]),
+            status=status,
+            evaluations=int(search.evaluations[i]) + 2,
+            scan_speeds_rad_s=grid,
+            scan_growth_1_per_s=search.growth_1_per_s[i],
+        ))
+    return results
+
+
+def analyze(evaluator: StabilityEvaluator, grid: np.ndarray | None = None) -> StabilityResult:
+    """:func:`analyze_batch` for a single-sample evaluator."""
+    if len(evaluator.ops) != 1:
+        raise ValueError(f"analyze takes a single-sample evaluator; this one has {len(evaluator.ops)} samples: use analyze_batch")
+    return analyze_batch(evaluator, grid)[0]
+
+
+def mode_report(evaluator: StabilityEvaluator, speed_rad_s: float, n_modes: int = 6):
+    """The lowest forward and backward whirl modes of the undamped gyroscopic rotor (couplings
+    elastic, no friction or SFD terms) at one speed: frequency, direction, the share of the
+    mode's strain energy in each coupling spring (KL, KA) and in each bearing, and the modal
+    amplitude at the SFD relative to the largest lateral amplitude of the mode.
+
+    Returns a DataFrame-ready list of dicts (ascending |frequency|) and the nodal mode shapes.
+    """
+    model = evaluator.model
+    full = evaluator.elastic.full
+    z = np.zeros((1, len(model.couplings)))
+    undamped = replace(full, damping=np.zeros_like(full.damping), cross_coupling=np.zeros_like(full.damping))
+    lam, shapes = eigen_decomposition(undamped, speed_rad_s, z, z)
+    order = np.argsort(np.abs(lam.imag))[: 2 * n_modes]
+    lam, shapes = lam[order], shapes[:, order]
+    shares = strain_energy_shares(undamped, shapes, full)
+    total = np.real(np.einsum("im,ij,jm->m", shapes.conj(), full.stiffness, shapes))
+    lat = np.array([lateral_dof(i) for i in range(model.rotor.n_nodes)])
+    rows = []
+    for j in range(shapes.shape[1]):
+        q = shapes[:, j]
+        amp = np.abs(q[lat])
+        row = {
+            "frequency_rad_s": float(abs(lam[j].imag)),
+            "direction": "forward" if lam[j].imag > 0 else "backward",
+        }
+        for k, c in enumerate(model.couplings):
+            row[f"strain_energy_share_{c.name}_lateral"] = float(shares[k, 0, j])
+            row[f"strain_energy_share_{c.name}_angular"] = float(shares[k, 1, j])
+        for b in model.rotor.bearings:
+            row[f"strain_energy_share_bearing_{b.name}"] = float(b.stiffness_N_per_m * abs(q[lateral_dof(b.node)]) ** 2 / total[j])
+        if model.sfd is not None:
+            row["sfd_relative_amplitude"] = float(amp[model.sfd.node] / amp.max()) if amp.max() > 0 else 0.0
+        rows.append(row)
+    return rows, shapes, lam

@@ -1,0 +1,288 @@
+"""Running a study: the manifest, the evaluation store, the executor and the kind's runner.
+
+:func:`run_study` validates the file (:func:`uqspline.studies.parse.load_study`), writes
+``manifest.json`` with ``"state": "running"``, hands a :class:`StudyRun` to the kind's runner and
+rewrites the manifest as ``"complete"``. Forward evaluations go through :meth:`StudyRun.evaluate`:
+an :class:`~uqspline.studies.store.EvaluationStore` at ``<output>/store.sqlite`` keyed by
+:func:`evaluation_context` (a killed study resumes, a rerun reuses what is there) and the
+executor of ``[execution]`` or the command line. :func:`study_status` counts done / failed /
+remaining evaluations without writing anything.
+"""
+from __future__ import annotations
+
+import dataclasses
+import datetime
+import functools
+import hashlib
+import importlib.util
+import os
+import platform
+import sys
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from uqspline import __version__
+from uqspline.forward import forward
+from uqspline.rig import Rig, load_rig
+from uqspline.studies.parse import load_study
+from uqspline.studies.registry import KINDS, StudyKind
+from uqspline.studies.schema.common import EXECUTORS
+from uqspline.studies.spec import (MANIFEST_FILE, STORE_FILE, ExecutionSpec, Study, StudyError, model_columns)
+from uqspline.studies.store import FAILED, EvaluationStore, canonical_json, context_hash, evaluation_keys
+from uqspline.util.atomic import atomic_write_json
+from uqspline.util.jsonable import jsonable
+
+__all__ = ["MODEL_MODULES", "StudyEvaluation", "StudyOutcome", "StudyRun", "evaluation_context", "resolve_execution",
+           "model_source_sha256", "run_study", "study_model", "study_status"]
+
+#: Modules whose source decides a forward result; their hash is part of the store context.
+MODEL_MODULES = ("uqspline.forward", "uqspline.rig", "uqspline.physics.model", "uqspline.physics.spline",
+                 "uqspline.physics.sfd", "uqspline.physics.rotor", "uqspline.physics.stability",
+                 "uqspline.physics.reduction", "uqspline.physics.tooth",
+                 "uqspline.physics.assembly", "uqspline.physics.spline_geometry")
+
+
+@dataclass(frozen=True)
+class StudyEvaluation:
+    """What :meth:`StudyRun.evaluate` returns: outputs, the summary, the executor used."""
+
+    results: pd.DataFrame
+    summary: Any
+    executor: Mapping[str, Any]
+
+
+@dataclass(frozen=True, eq=False)
+class StudyRun:
+    """What a kind's handler receives: the study, where to write, how to execute.
+
+    Handlers evaluate through :meth:`evaluate` (store, context, executor and progress handled
+    here) and write their files with :mod:`uqspline.util.atomic` under ``output_dir``.
+    """
+
+    study: Study
+    output_dir: Path
+    execution: ExecutionSpec
+    quiet: bool = False
+    report: bool = False
+
+    @property
+    def rig(self) -> Rig:
+        return self.study.rig
+
+    @property
+    def store_path(self) -> Path:
+        return self.output_dir / STORE_FILE
+
+    def context(self) -> str:
+        return evaluation_context(self.study)
+
+    def model(self) -> Callable[[pd.DataFrame], pd.DataFrame]:
+        return study_model(self.study)
+
+    def evaluate(self, samples: pd.DataFrame, *, description: str | None = None) -> StudyEvaluation:
+        """Evaluate the forward model on ``samples`` (model parameter columns only).
+
+        Rows already in the store are reused; an executor is started only when something is
+        missing. See :func:`uqspline.studies.evaluate.evaluate` for the guarantees.
+        """
+        from uqspline.studies.evaluate import evaluate
+        from uqspline.studies.executors import make_executor
+
+        context = self.context()
+        spec = self.execution
+        info: dict[str, Any] = {"kind": spec.executor, "started": False}
+        with EvaluationStore(self.store_path) as store:
+            keys = evaluation_keys(context, samples)
+            known = store.fetch(keys, include_failed=not spec.retry_failed)
+            runner = None
+            if any(key not in known for key in keys):
+                started = time.perf_counter()
+                runner = make_executor(spec.executor, spec.workers, spec.scheduler)
+                info.update(started=True, start_s=time.perf_counter() - started, n_workers=runner.n_workers,
+                            scheduler=getattr(runner, "scheduler_address", None), repr=repr(runner))
+            try:
+                results, summary = evaluate(
+                    self.model(), samples, context=context, store=store, executor=runner,
+                    chunk_size=spec.chunk_size, progress=not self.quiet,
+                    description=description or self.study.name, retry_failed=spec.retry_failed,
+                )
+            finally:
+                if runner is not None:
+                    runner.close()
+        return StudyEvaluation(results, summary, info)
+
+
+@dataclass(frozen=True, eq=False)
+class StudyOutcome:
+    """What :func:`run_study` returns: the study, its output folder, the manifest written and
+    (for a sweep) the results table."""
+
+    study: Study
+    output_dir: Path
+    manifest: Mapping[str, Any]
+    results: pd.DataFrame | None = None
+
+
+# ----------------------------------------------------------------------------------------------
+
+
+def model_source_sha256() -> str:
+    """SHA-256 of the source of :data:`MODEL_MODULES` (recorded in every manifest and store context)."""
+    digest = hashlib.sha256()
+    for module in MODEL_MODULES:
+        origin = importlib.util.find_spec(module).origin
+        digest.update(module.encode() + b"\0" + Path(origin).read_bytes() + b"\0")
+    return digest.hexdigest()
+
+
+def evaluation_context(study: Study) -> str:
+    """The store context of a study's forward evaluations: everything but the parameters that
+    decides a result.
+
+    The uqspline version, the SHA-256 of the physics modules' source (:data:`MODEL_MODULES`: an
+    edit of the model never reuses stale rows), the rig's content hash after the study's fixed
+    overrides (model-form options included) and the analysis settings.
+    """
+    return canonical_json({
+        "model": "uqspline.forward.forward",
+        "uqspline_version": __version__,
+        "model_source_sha256": model_source_sha256(),
+        "rig": study.rig.name,
+        "rig_sha256": study.rig.content_hash(),
+        "settings": study.settings.to_dict(),
+    })
+
+
+def study_model(study: Study) -> Callable[[pd.DataFrame], pd.DataFrame]:
+    """The picklable forward model of a study (``functools.partial`` of
+    :func:`uqspline.forward.forward` with the rig after overrides and the settings)."""
+    s = study.settings
+    return functools.partial(forward, study.rig, operating_speed_rpm=s.operating_speed_rpm,
+                             speed_range_rpm=s.speed_range_rpm, reduced=s.reduced)
+
+
+def resolve_execution(spec: ExecutionSpec, executor: str | None, workers: int | None,
+                       scheduler: str | None) -> ExecutionSpec:
+    """The command line over the study file's ``[execution]``.
+
+    The study's ``workers`` apply to any local parallel executor (processes, a Dask
+    LocalCluster), its ``scheduler`` to ``dask`` only; command-line combinations that cannot
+    work are errors.
+    """
+    if executor is not None and executor not in EXECUTORS:
+        raise StudyError(f"--executor must be one of {', '.join(EXECUTORS)}, got {executor!r}")
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+        raise StudyError(f"--workers must be an integer >= 1, got {workers!r}")
+    if scheduler is not None:
+        if executor not in (None, "dask"):
+            raise StudyError(f"--scheduler needs --executor dask, got --executor {executor}")
+        if not isinstance(scheduler, str) or not scheduler.strip():
+            raise StudyError(f"--scheduler must be an address such as tcp://host:8786, got {scheduler!r}")
+        if workers is not None:
+            raise StudyError("--workers does not apply with --scheduler (the cluster has its own workers)")
+        executor = "dask"
+    kind = executor or spec.executor
+    if kind == "serial" and workers not in (None, 1):
+        raise StudyError(f"--workers {workers} does not apply to the serial executor")
+    if scheduler is None and kind == "dask" and workers is None:
+        scheduler = spec.scheduler
+    if workers is None and kind != "serial" and scheduler is None:
+        workers = spec.workers
+    if kind == "serial":
+        workers = None
+    return dataclasses.replace(spec, executor=kind, workers=workers, scheduler=scheduler)
+
+
+def _now() -> str:
+    return datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+
+
+def run_study(path: str | os.PathLike[str], executor: str | None = None, workers: int | None = None,
+              scheduler: str | None = None, quiet: bool = False, report: bool = False, *,
+              kinds: Mapping[str, StudyKind] | None = None) -> StudyOutcome:
+    """Run a study file: validate it, then run its kind and write the manifest.
+
+    Parameters
+    ----------
+    path : study TOML file.
+    executor, workers, scheduler : override ``[execution]`` (``uqspline run --executor ...``).
+        ``scheduler`` implies ``dask``; ``dask`` without a scheduler starts a LocalCluster.
+    quiet : no progress bar (the one-line summary is still printed).
+    report : ``uqspline report``: only for kinds that write a report.
+    kinds : the registry (default :data:`KINDS`).
+
+    Nothing is written when the study is invalid (:class:`StudyError`, exit code 2 on the
+    command line). ``manifest.json`` is written with ``"state": "running"`` before the
+    evaluations and rewritten with ``"complete"`` at the end.
+    """
+    started, started_utc = time.perf_counter(), _now()
+    kinds = KINDS if kinds is None else kinds
+    study = load_study(path, kinds=kinds)
+    kind = kinds[study.kind]
+    if report and not kind.reports:
+        raise StudyError(f"{study.path}: kind {study.kind!r} writes no report; use `uqspline run`")
+    execution = resolve_execution(study.execution, executor, workers, scheduler)
+    load_s = time.perf_counter() - started
+    out = study.output_dir
+    out.mkdir(parents=True, exist_ok=True)
+    run = StudyRun(study, out, execution, quiet=quiet, report=report)
+    manifest: dict[str, Any] = {
+        "state": "running",
+        "study": {"name": study.name, "kind": study.kind, "description": study.description,
+                  "file": str(study.path), "file_sha256": study.file_sha256},
+        "uqspline_version": __version__,
+        "model_source_sha256": model_source_sha256(),
+        "rig": {"name": study.rig.name, "file": str(study.rig_path),
+                "file_content_sha256": load_rig(study.rig_path).content_hash(),
+                "sha256_after_overrides": study.rig.content_hash(), "overrides": dict(study.overrides)},
+        "settings": study.settings.to_dict(),
+        "design_seed": study.design.seed,
+        "design_seed_given": study.design.seed_given,
+        "execution": execution.to_dict(),
+        "store": {"file": STORE_FILE, "context_sha256": context_hash(evaluation_context(study))},
+        "python": platform.python_version(),
+        "host": platform.node(),
+        "argv": list(sys.argv),
+        "started_utc": started_utc,
+    }
+    atomic_write_json(jsonable(manifest), out / MANIFEST_FILE)
+    details = dict(kind.handler(run) or {})
+    results = details.pop("results", None)
+    summary = details.pop("summary", None)
+    manifest.update(state="complete", finished_utc=_now(), kind_details=details,
+                    timings={"load_s": load_s, "total_s": time.perf_counter() - started,
+                             **details.get("timings", {})})
+    atomic_write_json(jsonable(manifest), out / MANIFEST_FILE)
+    print(summary or f"{study.name}: {study.kind} done in {time.perf_counter() - started:.1f} s -> {out}")
+    return StudyOutcome(study, out, manifest, results)
+
+
+def study_status(path: str | os.PathLike[str], *, kinds: Mapping[str, StudyKind] | None = None) -> dict[str, int]:
+    """Done / failed / remaining evaluations of a study, from its store and its re-generated
+    (seeded) design. Writes nothing when the study has not run.
+
+    Returns
+    -------
+    dict
+        ``planned`` (distinct evaluations of the design), ``done`` (stored, not failed),
+        ``failed`` (stored as failed) and ``remaining``.
+    """
+    kinds = KINDS if kinds is None else kinds
+    study = load_study(path, kinds=kinds)
+    if study.plan is None:
+        raise StudyError(f"{study.path}: kind {study.kind!r} has no planned design to count")
+    samples = study.plan.samples[model_columns(study.plan.samples)]
+    keys = list(dict.fromkeys(evaluation_keys(evaluation_context(study), samples)))
+    store_path = study.output_dir / STORE_FILE
+    found: dict[str, dict[str, Any]] = {}
+    if store_path.is_file():
+        with EvaluationStore(store_path) as store:
+            found = store.fetch(keys)
+    failed = sum(1 for r in found.values() if r["status"] == FAILED)
+    done = len(found) - failed
+    return {"planned": len(keys), "done": done, "failed": failed, "remaining": len(keys) - done - failed}
