@@ -1,7 +1,7 @@
-"""The risk study (issue 6): the whole path from a study file to the report page.
+"""The risk study: the whole path from a study file to the report page.
 
 The studies here are tiny (tens of samples per block) so that the file runs in about half a
-minute; the reference report (studies/dai2023_risk.toml) is built by the module's entry point.
+minute; the reference report is built by ``uqspline report studies/dai2023_risk.toml``.
 """
 from __future__ import annotations
 
@@ -14,13 +14,12 @@ import pandas as pd
 import pytest
 import tomli_w
 
-from uqspline.studies.kinds.risk import RUNS_FILE, risk_kind
-from uqspline.studies import KINDS, StudyError, load_study, run_study, with_kind
+from uqspline.studies import KINDS, StudyError, load_study, run_study
+from uqspline.studies.kinds.risk import RUNS_FILE
 
 ROOT = Path(__file__).resolve().parents[1]
 RIG = ROOT / "data" / "rigs" / "dai2023.toml"
 SLIP_THRESHOLD_NM = 0.48  # the rig's couplings.*.slip_threshold_Nm (paper §3.3)
-KINDS_WITH_RISK = with_kind(KINDS, risk_kind())
 
 
 def _write_study(folder: Path, study: dict) -> Path:
@@ -31,7 +30,7 @@ def _write_study(folder: Path, study: dict) -> Path:
 
 
 def _run(path: Path):
-    return run_study(path, report=True, quiet=True, kinds=KINDS_WITH_RISK)
+    return run_study(path, report=True, quiet=True, kinds=KINDS)
 
 
 def _tiny_reference_study(out: Path) -> dict:
@@ -320,16 +319,16 @@ def test_posterior_draws_replace_the_prior(tmp_path):
      "risk.maps.torque.levels: the rig refuses torque_Nm = -1"),
     (lambda s: s["risk"].update(envelope={"torque_Nm": [0.5, 8.0]}) or s["risk"]["maps"]["torque"].update(
         levels=[1.0, 20.0]), "risk.maps.torque.levels: 20 lies outside risk.envelope.torque_Nm"),
-    (lambda s: s["risk"].pop("min_operating_speed_rpm"), "risk.min_operating_speed_rpm is required"),
+    (lambda s: s["risk"].pop("min_operating_speed_rpm"), "risk.min_operating_speed_rpm: is missing"),
     (lambda s: s["risk"]["maps"]["torque"].update(parameter="mu"), "'mu' is an uncertain input"),
-    (lambda s: s["risk"]["maps"]["torque"].update(action="maybe"), "risk.maps.torque.action must be one of"),
+    (lambda s: s["risk"]["maps"]["torque"].update(action="maybe"), "risk.maps.torque.action: must be one of"),
     (lambda s: s["risk"].update(envelope={"torque_Nm": [2.0, 8.0]}), "excludes the reference value 1"),
 ])
 def test_bad_risk_table_is_refused_naming_the_key(tmp_path, change, message):
     study = _one_parameter_study(tmp_path / "report")
     change(study)
     with pytest.raises(StudyError, match=message.replace("(", r"\(").replace(")", r"\)")):
-        load_study(_write_study(tmp_path, study), kinds=KINDS_WITH_RISK)
+        load_study(_write_study(tmp_path, study), kinds=KINDS)
     assert not (tmp_path / "report").exists()
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -20,7 +21,8 @@ import scipy.integrate
 import scipy.stats
 import tomli_w
 
-import uqspline
+from uqspline import cli
+from uqspline.studies import StudyError, load_study
 from uqspline.studies.kinds import sensitivity as ss
 from uqspline.uq.surrogate import PolynomialChaos
 
@@ -58,15 +60,23 @@ def tiny_config(**changes):
     return config
 
 
-@pytest.fixture(scope="module")
-def rig():
-    return uqspline.load_rig(RIG_PATH)
+def study_file(config, folder):
+    """``config`` written as a study file on the reference rig in ``folder``."""
+    config = {**config, "study": {"rig": str(RIG_PATH), **config["study"]}}
+    path = Path(folder) / f"{config['study']['name']}.toml"
+    path.write_text(tomli_w.dumps(config))
+    return path
+
+
+def load(config, folder):
+    return load_study(study_file(config, folder))
 
 
 @pytest.fixture(scope="module")
-def tiny(tmp_path_factory, rig):
+def tiny(tmp_path_factory):
     out = tmp_path_factory.mktemp("tiny_study")
-    return ss.run_sensitivity_study(tiny_config(), rig, out, quiet=True, executor="serial")
+    study = load(tiny_config(), tmp_path_factory.mktemp("tiny_file"))
+    return ss.run_sensitivity_study(study, out, quiet=True, executor="serial")
 
 
 # -- what is written is what is returned ------------------------------------------------------------
@@ -120,8 +130,9 @@ def test_run_counts_add_up_to_the_designs(tiny):
     assert list(runs.index) == ["saltelli", "morris", "design", "validation"]
 
 
-def test_rerun_reuses_every_stored_evaluation(tiny, rig):
-    again = ss.run_sensitivity_study(tiny_config(), rig, tiny.out_dir, quiet=True, executor="serial", figures=False)
+def test_rerun_reuses_every_stored_evaluation(tiny, tmp_path):
+    again = ss.run_sensitivity_study(load(tiny_config(), tmp_path), tiny.out_dir, quiet=True, executor="serial",
+                                     figures=False)
     assert again.runs["evaluated"].sum() == 0
     for name in tiny.sobol:
         pd.testing.assert_frame_equal(again.sobol[name].indices[name], tiny.sobol[name].indices[name])
@@ -141,7 +152,7 @@ def test_first_critical_speed_depends_on_the_structure_only(tiny):
     assert pce.drop("bearings.b1.stiffness_N_per_m")["ST"].max() < 1e-6
 
 
-def test_product_of_inputs_recovers_exact_sobol_indices_and_locking_probability(tmp_path, rig):
+def test_product_of_inputs_recovers_exact_sobol_indices_and_locking_probability(tmp_path):
     # γ = μT / 0.48 N·m for the constant slip criterion: a product of independent uniforms, whose
     # Sobol' indices are closed-form; the couplings lock (status "locked") where μT >= 0.48 N·m,
     # so P(locked) is a one-dimensional integral; and the margin jumps there, so its polynomial
@@ -154,7 +165,7 @@ def test_product_of_inputs_recovers_exact_sobol_indices_and_locking_probability(
         "surrogate": {"outputs": ["stability_margin", "friction_torque_ratio"], "degree": [2],
                       "validation_n": 32, "probability": {"events": ["locked"], "n": 4096}},
     }
-    res = ss.run_surrogate_study(config, rig, tmp_path, quiet=True, executor="serial", figures=False)
+    res = ss.run_sensitivity_study(load(config, tmp_path), tmp_path, quiet=True, executor="serial", figures=False)
 
     def moments(lo, hi):
         return (lo + hi) / 2, (hi**3 - lo**3) / (3 * (hi - lo))
@@ -188,15 +199,16 @@ def test_product_of_inputs_recovers_exact_sobol_indices_and_locking_probability(
 
 # -- refusals instead of wrong numbers ---------------------------------------------------------------
 @pytest.mark.parametrize("failed, refused", [("raise", True), ("drop", False)])
-def test_failed_evaluations_never_reach_salib(tmp_path, rig, failed, refused):
+def test_failed_evaluations_never_reach_salib(tmp_path, failed, refused):
     # A normal torque has an unbounded support: the rows with T < 0 fail in the forward function.
     config = {
         "study": {"name": "failing", "kind": "sensitivity"},
         "inputs": {"mu": uniform(0.1, 0.3), "torque_Nm": {"distribution": "normal", "mean": 0.3, "sd": 0.15}},
+        "design": {"n": 8},  # the loader needs it; Sobol' does not use it
         "sensitivity": {"outputs": ["stability_margin"], "n_base": 32, "convergence_n": [], "num_resamples": 20,
                         "failed": failed, "max_failed_fraction": 0.3},
     }
-    res = ss.run_sensitivity_study(config, rig, tmp_path, quiet=True, executor="serial", figures=False)
+    res = ss.run_sensitivity_study(load(config, tmp_path), tmp_path, quiet=True, executor="serial", figures=False)
     failures = pd.read_csv(tmp_path / "failures.csv")
     assert (failures["torque_Nm"] < 0).all()
     assert failures["message"].str.contains("torque_Nm must be >= 0").all()
@@ -211,17 +223,17 @@ def test_failed_evaluations_never_reach_salib(tmp_path, rig, failed, refused):
 
 
 BAD_CONFIGS = [
-    ({"sensitivity": {"outputs": ["stability_margin"], "n_base": 500}}, "sensitivity.n_base must be a power of 2"),
+    ({"sensitivity": {"outputs": ["stability_margin"], "n_base": 500}}, "sensitivity.n_base: must be a power of 2"),
     ({"sensitivity": {"outputs": ["threshold_speed_rpm"], "n_base": 64}}, "'threshold_speed_rpm' is censored"),
     ({"sensitivity": {"outputs": ["stability"], "n_base": 64}}, "'stability' is not a numeric forward output"),
     ({"sensitivity": {"outputs": ["stability_margin"], "n_base": 64, "convergence_n": [128]}},
      "sensitivity.convergence_n: 128 must be a power of 2 in [4, n_base = 64]"),
     ({"sensitivity": {"outputs": ["stability_margin"], "n_base": 64, "nbase": 3}}, "sensitivity.nbase: unknown key"),
     ({"sensitivity": {"outputs": ["stability_margin"], "n_base": 64, "morris": {"levels": 4}}},
-     "sensitivity.morris.trajectories is missing"),
+     "sensitivity.morris.trajectories: is missing"),
     ({"sensitivity": {"outputs": ["stability_margin"], "n_base": 64, "failed": "ignore"}},
-     "sensitivity.failed must be one of 'raise', 'drop'"),
-    ({"surrogate": {"target_relative_rmse": 0.0}}, "surrogate.target_relative_rmse must be a number in (0, 1]"),
+     "sensitivity.failed: must be one of 'raise', 'drop'"),
+    ({"surrogate": {"target_relative_rmse": 0.0}}, "surrogate.target_relative_rmse: must be > 0, got 0.0"),
     ({"surrogate": {"probability": {"events": ["unstable"]}}}, "surrogate.probability.events: 'unstable' is not a status"),
     ({"surrogate": {"probability": {"below": {"first_critical_speed_rpm": 3000.0}}}},
      "surrogate.probability.below.first_critical_speed_rpm: P(first_critical_speed_rpm < value) needs a surrogate"),
@@ -230,37 +242,46 @@ BAD_CONFIGS = [
     ({"inputs": {"mu": uniform(0.1, 0.4), "bearings.b9.stiffness_N_per_m": uniform(1e5, 2e5)}},
      "inputs.\"bearings.b9.stiffness_N_per_m\": unknown parameter"),
     ({"inputs": {"torque_Nm": uniform(-1.0, 1.0)}}, "inputs.torque_Nm: its support [-1.0, 1.0] leaves the values"),
-    ({"design": {"method": "lhs", "n": 64, "scramble": True}}, "design.scramble applies to method(s)"),
+    ({"design": {"method": "lhs", "n": 64, "scramble": True}}, "design.scramble: applies to methods"),
     ({"correlation": {"pairs": [["mu", "torque_Nm", 0.3]]}}, "need independent inputs"),
-    ({"test_points": [{"mu": 0.2}]}, "[test_points]: a sensitivity study samples [inputs.NAME] only"),
+    ({"test_points": [{"bearings.b2.stiffness_N_per_m": 1.0e6}]},
+     "test_points: a sensitivity study samples [inputs.NAME] only"),
 ]
 
 
+def refused_at(config, folder):
+    """The StudyError of a bad study file (``FILE:LINE: key: what is wrong``) and its key."""
+    path = study_file(config, folder)
+    with pytest.raises(StudyError) as info:
+        load_study(path)
+    text = str(info.value)
+    where = re.match(rf"{re.escape(str(path))}:\d+: (\S+): ", text)
+    assert where, text
+    return text, where.group(1)
+
+
 @pytest.mark.parametrize("change, message", BAD_CONFIGS)
-def test_bad_config_is_refused_naming_the_key(rig, change, message):
+def test_bad_config_is_refused_naming_the_key(tmp_path, change, message):
     config = tiny_config(**change)
-    with pytest.raises(ss.ConfigError) as info:
-        ss.parse_config(config, rig)
-    assert message in str(info.value)
-    assert str(info.value).startswith(info.value.key) or str(info.value).startswith(f"[{info.value.key}]")
-    assert info.value.key.split(".")[0].strip("[]") in config
+    text, key = refused_at(config, tmp_path)
+    assert message in text
+    assert key.split(".")[0] in config
 
 
-def test_surrogate_study_needs_its_table(rig):
+def test_surrogate_study_needs_its_table(tmp_path):
     config = tiny_config()
     config["study"]["kind"] = "surrogate"
     del config["surrogate"], config["sensitivity"]
-    with pytest.raises(ss.ConfigError, match=r"\[surrogate\] is missing"):
-        ss.parse_config(config, rig)
+    with pytest.raises(StudyError, match=r"surrogate: the \[surrogate\] table is missing"):
+        load_study(study_file(config, tmp_path))
 
 
 # -- through the study runner ------------------------------------------------------------------------
 def test_study_runner_resumes_from_the_same_store_and_writes_a_manifest(tiny, tmp_path):
-    config = tiny_config()
-    config["study"].update(rig=str(RIG_PATH), output=str(tiny.out_dir))
-    path = tmp_path / "tiny.toml"
-    path.write_text(tomli_w.dumps(config))
-    assert ss.main([str(path), "--executor", "serial", "--quiet"]) in (0, 1)
+    path = study_file(tiny_config(), tmp_path)
+    # The folder holds the Python run's files (no manifest yet): --force lets the runner write there.
+    assert cli.main(["run", str(path), "--output", str(tiny.out_dir), "--force", "--executor", "serial",
+                     "--quiet"]) == 0
     manifest = json.loads((tiny.out_dir / "manifest.json").read_text())
     assert manifest["state"] == "complete"
     # Same store context as the Python call: nothing evaluated again.
@@ -272,9 +293,9 @@ def test_study_runner_reports_a_bad_table_with_its_line(tmp_path, capsys):
     config["sensitivity"]["n_base"] = 100
     path = tmp_path / "bad.toml"
     path.write_text(tomli_w.dumps(config))
-    assert ss.main([str(path), "--executor", "serial", "--quiet"]) == 2
+    assert cli.main(["run", str(path), "--executor", "serial", "--quiet"]) == 2
     err = capsys.readouterr().err
-    assert "bad.toml:" in err and "sensitivity.n_base must be a power of 2" in err
+    assert "bad.toml:" in err and "sensitivity.n_base: must be a power of 2" in err
 
 
 def test_pawn_noise_level_is_the_ks_critical_value():

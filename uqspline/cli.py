@@ -1,7 +1,9 @@
 """Command line: ``uqspline analyze | run | status | report``.
 
-Bad input (rig or study file, parameter name or value) prints one message naming the field and
-exits with code 2; nothing is written in that case.
+Exit codes: 0 done; 2 bad input (a rig or study file, a parameter name or value, an option: one
+message naming the field and the value, nothing written); 1 the operating system refused a read
+or a write (one message naming the path and the cause) or a bug (``--debug`` shows its
+traceback); 130 interrupted.
 """
 from __future__ import annotations
 
@@ -11,10 +13,13 @@ import math
 import sys
 from pathlib import Path
 
+from uqspline.util.errors import InputError
+
 EXIT_BAD_INPUT = 2
+EXIT_FAILURE = 1
 
 
-class UsageError(ValueError):
+class UsageError(InputError):
     """Bad command-line input."""
 
 
@@ -123,7 +128,8 @@ def _write_analysis(out: Path, evaluator, result, info) -> None:
 def _run(args) -> int:
     from uqspline.studies import run_study
 
-    run_study(args.study, executor=args.executor, workers=args.workers, scheduler=args.scheduler, quiet=args.quiet)
+    run_study(args.study, executor=args.executor, workers=args.workers, scheduler=args.scheduler, quiet=args.quiet,
+              output=args.output, force=args.force)
     return 0
 
 
@@ -142,15 +148,22 @@ def _report(args) -> int:
     from uqspline.studies import run_study
 
     run_study(args.study, executor=args.executor, workers=args.workers, scheduler=args.scheduler, quiet=args.quiet,
-              report=True)
+              report=True, output=args.output, force=args.force)
     return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from uqspline import __version__
+
     p = argparse.ArgumentParser(prog="uqspline", description="Friction-induced instability of spline-coupled rotors: "
                                 "deterministic analysis, studies, sensitivity, calibration and risk reports.")
+    p.add_argument("--version", action="version", version=f"uqspline {__version__}")
+    p.add_argument("--debug", action="store_true", help="show the traceback of an error")
+    # --debug is accepted after the command too (default SUPPRESS: the top-level value stands).
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show the traceback of an error")
     sub = p.add_subparsers(dest="command", required=True)
-    a = sub.add_parser("analyze", help="analyse one rig: first critical speed, threshold speed, γ, status")
+    a = sub.add_parser("analyze", parents=[common], help="analyse one rig: first critical speed, threshold speed, γ, status")
     a.add_argument("rig", help="rig TOML file")
     a.add_argument("--set", action="append", metavar="NAME=VALUE",
                    help="override a parameter: short name (mu, torque_Nm, clearance_m, sfd_gas_fraction, "
@@ -159,18 +172,31 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--out", metavar="DIR", help="write Campbell, stability, Bode and mode-shape plots and CSV tables")
     a.set_defaults(func=_analyze)
     for name, func, text in (("run", _run, "run a study file"), ("report", _report, "run a study and build its report")):
-        r = sub.add_parser(name, help=text)
+        r = sub.add_parser(name, parents=[common], help=text)
         r.add_argument("study", help="study TOML file")
-        r.add_argument("--executor", choices=("serial", "processes", "dask"), default=None)
-        r.add_argument("--workers", type=int, default=None)
-        r.add_argument("--scheduler", default=None, help="dask scheduler address tcp://host:port")
+        r.add_argument("--executor", choices=("serial", "processes", "dask"), default=None,
+                       help="where the model runs: in this process, in worker processes (default: all cores), "
+                            "or on Dask (a private LocalCluster, or --scheduler)")
+        r.add_argument("--workers", type=int, default=None, metavar="N",
+                       help="worker processes of 'processes' or of a Dask LocalCluster (default: all cores)")
+        r.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                       help="a Dask scheduler you trust, tcp://host:port or tls://host:port (also "
+                            "UQSPLINE_DASK_SCHEDULER); never read from a study file")
+        r.add_argument("--output", metavar="DIR", default=None,
+                       help="write the outputs to DIR instead of the study's [study] output (any folder)")
+        r.add_argument("--force", action="store_true",
+                       help="write into an output folder that holds other files than this study's outputs")
         r.add_argument("--quiet", action="store_true", help="no progress bar")
         r.set_defaults(func=func)
-    s = sub.add_parser("status", help="done / failed / remaining evaluations of a study")
-    s.add_argument("study")
-    s.add_argument("--json", action="store_true")
+    s = sub.add_parser("status", parents=[common], help="done / failed / remaining evaluations of a study (writes nothing)")
+    s.add_argument("study", help="study TOML file")
+    s.add_argument("--json", action="store_true", help="print the counts as JSON")
     s.set_defaults(func=_status)
     return p
+
+
+def _error(text: str) -> None:
+    print(f"uqspline: error: {text}", file=sys.stderr)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -178,13 +204,26 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.func(args)
-    except (ValueError, FileNotFoundError, KeyError) as exc:
-        msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else str(exc)
-        print(f"uqspline: error: {msg}", file=sys.stderr)
+    except (InputError, FileNotFoundError) as exc:
+        if args.debug:
+            raise
+        _error(str(exc))
         return EXIT_BAD_INPUT
+    except OSError as exc:
+        if args.debug:
+            raise
+        where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
+        _error(f"{where}{exc.strerror or exc}" if where else str(exc))
+        return EXIT_FAILURE
     except KeyboardInterrupt:
         print("uqspline: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:  # a bug: say so, and how to see it
+        if args.debug:
+            raise
+        _error(f"internal error ({type(exc).__name__}: {exc}); this is a bug in uqspline: please report it "
+               "with the output of the same command run with --debug")
+        return EXIT_FAILURE
 
 
 if __name__ == "__main__":

@@ -61,7 +61,7 @@ from uqspline.physics.model import (
     rad_s_to_rpm,
 )
 from uqspline.util.blas import single_blas_thread
-from uqspline.rig import Rig, RigError, expand_name, load_rig
+from uqspline.rig import Rig, RigError, check_field, expand_name, load_rig
 
 # Dotted paths whose change does not need a new assembly (they enter the operating point).
 _FAST_EXACT = {
@@ -154,6 +154,9 @@ def _operating_point(model: RigModel, values: Mapping[str, Any], paths: Mapping[
     for name, c in clear.items():
         if not c >= 0:
             raise ValueError(f"couplings.{name}.clearance_m must be >= 0, got {c!r}")
+    for col, value in values.items():
+        for p in paths[col]:
+            check_field(d, p, float(value))
     c_sfd = 0.0
     if model.sfd is not None:
         c_sfd = float(model.sfd.damping(supply, reference_gas_fraction=beta0, damping_N_s_per_m=sfd_direct))

@@ -18,10 +18,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
+from uqspline.util.errors import InputError
 from uqspline.physics.spline import AMPLITUDE_LAWS, DAMPING_LAWS, LOCKED_COUPLINGS, MU_RANGE, OMEGA_REFERENCES, OMEGA_UNITS, SLIP_CRITERIA
 
 
-class RigError(ValueError):
+class RigError(InputError):
     """A rig file or an override is invalid; the message names the field and the value."""
 
 
@@ -32,7 +33,8 @@ NUM = (int, float)
 # allowed strings, or None.
 _NODE_REF = {"shaft": (str, True, None), "at_m": (NUM, True, "nonneg")}
 SCHEMA: dict[str, dict[str, tuple]] = {
-    "rig": {"name": (str, True, None), "description": (str, False, None), "source": (str, False, None)},
+    "rig": {"name": (str, True, None), "description": (str, False, None), "source": (str, False, None),
+            "plausibility_checks": (bool, False, None)},
     "model": {
         "damping_law": (str, False, DAMPING_LAWS),
         "amplitude_law": (str, False, AMPLITUDE_LAWS),
@@ -177,6 +179,115 @@ def _validate_table(path: str, table: Any, schema_name: str) -> None:
 
 SCHEMA["node_ref"] = dict(_NODE_REF)
 
+# Plausible magnitudes of real machines, far outside any rotor this model is for but inside what
+# floating point can carry through an eigenvalue problem: a value beyond them is a typo or a unit
+# slip (mm for m, r/min for rad/s, bar for Pa), refused with the bound and its reason. A rig that
+# really needs one sets [rig] plausibility_checks = false (recorded in its content hash).
+PLAUSIBLE: dict[tuple[str, str], tuple[float, float, str]] = {
+    ("material", "youngs_modulus_Pa"): (1e6, 1.5e12, "from soft polymers to diamond"),
+    ("material", "density_kg_per_m3"): (10.0, 2.5e4, "from foams to osmium"),
+    ("section", "length_m"): (0.0, 100.0, "a rotor section"),
+    ("section", "outer_diameter_m"): (0.0, 10.0, "a rotor shaft"),
+    ("disk", "mass_kg"): (0.0, 1e6, "a rotor disk"),
+    ("disk", "outer_diameter_m"): (0.0, 20.0, "a rotor disk"),
+    ("bearing", "stiffness_N_per_m"): (0.0, 1e12, "bearings and supports"),
+    ("bearing", "damping_N_s_per_m"): (0.0, 1e9, "bearings and supports"),
+    ("bearing", "angular_stiffness_N_m_per_rad"): (0.0, 1e12, "bearings and supports"),
+    ("sfd", "damping_N_s_per_m"): (0.0, 1e9, "squeeze film dampers"),
+    ("sfd", "journal_radius_m"): (0.0, 5.0, "squeeze film dampers"),
+    ("sfd", "land_length_m"): (0.0, 5.0, "squeeze film dampers"),
+    ("sfd", "radial_clearance_m"): (0.0, 0.01, "squeeze film clearances (tens to hundreds of µm)"),
+    ("sfd", "viscosity_Pa_s"): (0.0, 10.0, "lubricating oils (about 0.001 to 1 Pa s)"),
+    ("sfd", "reference_pressure_Pa"): (0.0, 1e8, "oil supply pressures (up to 1000 bar)"),
+    ("sfd", "ambient_pressure_Pa"): (0.0, 1e7, "ambient pressures"),
+    ("sfd", "vapour_pressure_Pa"): (0.0, 1e7, "vapour pressures of oils and fuels"),
+    ("operating", "torque_Nm"): (0.0, 1e7, "shaft torques"),
+    ("operating", "sfd_supply_pressure_gauge_Pa"): (0.0, 1e8, "oil supply pressures (up to 1000 bar)"),
+    ("operating", "max_operating_speed_rpm"): (0.0, 1e6, "rotor speeds (up to 10^6 r/min)"),
+    ("operating", "scan_step_rpm"): (0.0, 1e6, "rotor speeds (up to 10^6 r/min)"),
+    ("coupling", "lateral_stiffness_N_per_m"): (0.0, 1e12, "spline couplings"),
+    ("coupling", "angular_stiffness_N_m_per_rad"): (0.0, 1e12, "spline couplings"),
+    ("coupling", "teeth"): (3, 1000, "spline couplings"),
+    ("coupling", "pitch_radius_m"): (0.0, 5.0, "spline couplings"),
+    ("coupling", "face_width_m"): (0.0, 2.0, "spline couplings"),
+    ("coupling", "axial_length_m"): (0.0, 5.0, "spline couplings"),
+    ("coupling", "clearance_m"): (0.0, 0.01, "spline clearances (µm to a few mm)"),
+    ("coupling", "relative_eccentricity_m"): (0.0, 0.1, "spline misalignments"),
+    ("coupling", "slip_threshold_Nm"): (0.0, 1e7, "shaft torques"),
+    ("coupling", "viscous_lateral_damping_N_s_per_m"): (0.0, 1e9, "damping of couplings"),
+    ("coupling", "viscous_angular_damping_N_m_s_per_rad"): (0.0, 1e9, "damping of couplings"),
+    ("cross_coupling", "q_N_per_m"): (-1e12, 1e12, "cross-coupled stiffnesses"),
+    ("unbalance", "amount_kg_m"): (0.0, 1e3, "rotor unbalances"),
+    ("tooth", "module_m"): (0.0, 0.1, "spline modules (up to 100 mm)"),
+    ("tooth", "youngs_modulus_Pa"): (1e6, 1.5e12, "from soft polymers to diamond"),
+}
+#: Highest speed of an analysed range, r/min.
+PLAUSIBLE_SPEED_RPM = 1e6
+
+
+def _check_plausible(path: str, schema_name: str, key: str, value: Any) -> None:
+    bound = PLAUSIBLE.get((schema_name, key))
+    if bound is None or isinstance(value, bool) or not isinstance(value, NUM):
+        return
+    low, high, what = bound
+    if not low <= value <= high:
+        raise RigError(f"{path} = {value!r} is outside the plausible range [{low:g}, {high:g}] ({what}); a unit "
+                       "slip? (a rig that needs it sets [rig] plausibility_checks = false)")
+
+
+def check_plausible(data: Mapping[str, Any]) -> None:
+    """Every magnitude of a rig dict inside :data:`PLAUSIBLE` (unless ``[rig] plausibility_checks``
+    is false); raise :class:`RigError` naming the field, the value and the bound."""
+    if data.get("rig", {}).get("plausibility_checks", True) is False:
+        return
+    for path, schema_name, key, value in _numbers(data):
+        _check_plausible(path, schema_name, key, value)
+    hi = data["operating"]["speed_range_rpm"][1]
+    if hi > PLAUSIBLE_SPEED_RPM:
+        raise RigError(f"operating.speed_range_rpm = {data['operating']['speed_range_rpm']!r} reaches beyond the "
+                       f"plausible {PLAUSIBLE_SPEED_RPM:g} r/min of rotor speeds; a unit slip? (a rig that needs it "
+                       "sets [rig] plausibility_checks = false)")
+
+
+_GROUPS = {"couplings": "coupling", "bearings": "bearing", "disks": "disk", "cross_couplings": "cross_coupling",
+           "materials": "material", "unbalance": "unbalance"}
+
+
+def check_field(data: Mapping[str, Any], path: str, value: Any) -> None:
+    """``value`` for the field at dotted ``path`` of a rig, checked as the rig file would check it
+    (type, range, plausible magnitude): for values applied without building a new rig, such as
+    the per-sample operating point of :func:`uqspline.forward.forward`. Unknown paths pass."""
+    parts = path.split(".")
+    if len(parts) == 2 and parts[0] in ("operating", "sfd", "model"):
+        schema_name, key = parts
+    elif len(parts) == 3 and parts[0] in _GROUPS:
+        schema_name, key = _GROUPS[parts[0]], parts[2]
+    else:
+        return
+    spec = SCHEMA[schema_name].get(key)
+    if spec is None:
+        return
+    _check_value(path, value, spec[0], spec[2])
+    if data.get("rig", {}).get("plausibility_checks", True) is not False:
+        _check_plausible(path, schema_name, key, value)
+
+
+def _numbers(data: Mapping[str, Any]):
+    """(path, schema name, key, value) of every field of the rig's named tables."""
+    for top, kind in TOP_LEVEL.items():
+        if top not in data or kind == "free":
+            continue
+        tables = data[top].items() if kind.endswith("*") else [(None, data[top])]
+        for name, table in tables:
+            base = top if name is None else f"{top}.{name}"
+            for key, value in table.items():
+                yield f"{base}.{key}", kind.rstrip("*"), key, value
+                if key == "tooth" and isinstance(value, dict):
+                    yield from ((f"{base}.tooth.{k}", "tooth", k, v) for k, v in value.items())
+                if key == "sections" and isinstance(value, list):
+                    for i, sec in enumerate(value):
+                        yield from ((f"{base}.sections[{i}].{k}", "section", k, v) for k, v in sec.items())
+
 
 def validate(data: Mapping[str, Any]) -> None:
     """Validate a rig dict completely; raise :class:`RigError` naming the first bad field."""
@@ -235,6 +346,7 @@ def validate(data: Mapping[str, Any]) -> None:
         if not (direct or geometric):
             raise RigError("sfd needs damping_N_s_per_m, or journal_radius_m, land_length_m, radial_clearance_m "
                            "and viscosity_Pa_s (short-bearing damping)")
+    check_plausible(data)
 
 
 @dataclass(frozen=True)
@@ -337,7 +449,9 @@ def load_rig(path: str | Path) -> Rig:
     if not p.is_file():
         raise RigError(f"rig file not found: {p}")
     try:
-        data = tomllib.loads(p.read_text())
+        data = tomllib.loads(p.read_bytes().decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise RigError(f"{p}: not UTF-8 text: {exc}") from None
     except tomllib.TOMLDecodeError as exc:
         raise RigError(f"{p}: TOML syntax error: {exc}") from None
     try:

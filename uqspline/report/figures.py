@@ -22,6 +22,7 @@ from uqspline.uq.risk import ProbabilityMap, threshold_distribution
 
 __all__ = [
     "axis_label",
+    "label_axes",
     "new_figure",
     "plot_p_unstable_vs_speed",
     "plot_probability_map",
@@ -67,6 +68,17 @@ def axis_label(name: str) -> str:
 def new_figure(figsize=_FIGSIZE_IN) -> Figure:
     """An empty Figure of the reports' size, laid out by matplotlib's constrained layout."""
     return Figure(figsize=figsize, layout="constrained")
+
+
+def label_axes(fig: Figure, ax, xlabel: str, ylabel: str, title: str | None = None) -> Figure:
+    """Axis labels, a light grid, the legend at its best place and the title if any; returns ``fig``."""
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize="small")
+    if title:
+        ax.set_title(title)
+    return fig
 
 
 def _confidence_label(confidence) -> str:
@@ -126,13 +138,7 @@ def plot_p_unstable_vs_speed(
     if max_operating_speed_rpm is not None:
         ax.axvline(max_operating_speed_rpm, color="tab:red", linestyle="--",
                    label=f"MCOS {max_operating_speed_rpm:g} r/min")
-    ax.set_xlabel("Running speed (r/min)")
-    ax.set_ylabel("P(unstable)")
-    ax.grid(True, alpha=0.3)
-    ax.legend(loc="best", fontsize="small")
-    if title:
-        ax.set_title(title)
-    return fig
+    return label_axes(fig, ax, "Running speed (r/min)", "P(unstable)", title)
 
 
 def _edges_from_centres(centres: np.ndarray) -> np.ndarray:

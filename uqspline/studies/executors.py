@@ -204,8 +204,42 @@ class SerialExecutor(_ContextManager):
         return "SerialExecutor()"
 
 
+def _exit_with(parent_pid: int, poll_s: float = 0.5) -> None:
+    """End this worker when the process that started the pool is gone.
+
+    ``kill -9`` of the main process gives its workers no signal: without this they (and the
+    forkserver) would run on as orphans. A daemon thread checks every ``poll_s`` seconds; on
+    Linux the kernel is also asked to kill the worker with its parent (``PR_SET_PDEATHSIG``).
+    """
+    import ctypes
+    import threading
+
+    try:  # Linux: SIGKILL when the parent (the forkserver) dies
+        ctypes.CDLL(None, use_errno=True).prctl(1, 9)  # PR_SET_PDEATHSIG = 1, SIGKILL = 9
+    except (OSError, AttributeError):
+        pass
+
+    def watch() -> None:
+        while True:
+            time.sleep(poll_s)
+            try:
+                os.kill(parent_pid, 0)
+            except ProcessLookupError:
+                os._exit(1)
+            except PermissionError:
+                pass
+
+    threading.Thread(target=watch, name="uqspline-parent-watch", daemon=True).start()
+
+
+def _start_worker(parent_pid: int) -> None:
+    """Initializer of each process worker: one BLAS/OpenMP thread, and an end with the parent."""
+    _exit_with(parent_pid)
+    _limit_worker_threads()
+
+
 def _limit_worker_threads() -> None:
-    """Initializer of each process worker: one BLAS/OpenMP thread per worker."""
+    """One BLAS/OpenMP thread per worker."""
     for variable in _THREAD_VARIABLES:
         os.environ[variable] = "1"
     try:
@@ -234,7 +268,8 @@ class ProcessExecutor(_ContextManager):
         self._pool = ProcessPoolExecutor(
             max_workers=self._n_workers,
             mp_context=multiprocessing.get_context(self.start_method),
-            initializer=_limit_worker_threads,
+            initializer=_start_worker,
+            initargs=(os.getpid(),),
         )
 
     @property

@@ -26,7 +26,9 @@ import pandas as pd
 
 from uqspline.forward import ParameterMap
 from uqspline.physics.lubrication import LUBRICATION_BOUNDS, LUBRICATION_INPUTS, OIL_FLOW
+from uqspline.physics.assembly import build_model
 from uqspline.rig import Rig, RigError, load_rig
+from uqspline.studies.guards import check_design_size
 from uqspline.studies.registry import KINDS, StudyKind
 from uqspline.studies.schema import SchemaError, is_number, join, line_of
 from uqspline.studies.schema import common
@@ -285,17 +287,14 @@ def _parse_design(data: Mapping, name: str, has_inputs: bool) -> DesignSpec:
 
 def _parse_execution(data: Mapping) -> ExecutionSpec:
     table = common.EXECUTION.read(data.get("execution"), "execution")
-    executor, workers, scheduler = table["executor"], table.get("workers"), table.get("scheduler")
-    if scheduler is not None:
-        if executor != "dask":
-            raise SchemaError("execution.scheduler", f"applies to executor 'dask' only, got executor {executor!r}")
-        if not scheduler.strip():
-            raise SchemaError("execution.scheduler", "must be an address such as 'tcp://host:8786'")
-    if scheduler is not None and workers is not None:
-        raise SchemaError("execution.workers", "does not apply with a scheduler (the cluster has its own workers)")
+    executor, workers = table["executor"], table.get("workers")
+    if "scheduler" in table:
+        raise SchemaError("execution.scheduler", "a study file does not choose the cluster it connects to (Dask "
+                                                 "runs what a scheduler sends); give --scheduler ADDRESS or "
+                                                 "UQSPLINE_DASK_SCHEDULER (docs/security.md)")
     if executor == "serial" and workers not in (None, 1):
         raise SchemaError("execution.workers", f"must be 1 for executor 'serial', got {workers!r}")
-    return ExecutionSpec(executor, workers, table.get("chunk_size"), scheduler, table["retry_failed"])
+    return ExecutionSpec(executor, workers, table.get("chunk_size"), None, table["retry_failed"])
 
 
 def _check_rig_values(rig: Rig, values: Mapping[str, Any], where: str, what: str = "") -> None:
@@ -505,8 +504,9 @@ def _parse_overrides(data: Mapping, base_rig: Rig) -> tuple[dict[str, Any], Rig]
         _check_rig_values(base_rig, {key: value}, _override_key(key))
     try:
         rig = base_rig.with_overrides(rig_overrides)
+        build_model(rig)  # what only the assembled model can refuse (a coupling where no node is, ...)
     except RigError as exc:
-        raise SchemaError("overrides", str(exc)) from None
+        raise SchemaError("overrides" if rig_overrides else "study.rig", str(exc)) from None
     return overrides, rig
 
 
@@ -561,4 +561,18 @@ def _parse(data: Mapping, path: Path, sha: str, kinds: Mapping[str, StudyKind]) 
                   execution=_parse_execution(data), tables=_kind_tables(data, kind), data=data)
     _check_names(study, inputs_where, origins)
     _check_values(study, inputs_where, origins)
+    _check_design_rows(study)
     return _run_kind_checks(study, kind, inputs_where, origins)
+
+
+def _check_design_rows(study: Study) -> None:
+    """The common design (``design.n`` samples, at each test point if any) fits in memory."""
+    points = 1 if study.test_points is None else len(study.test_points)
+    n = study.design.n if study.inputs is not None else 1
+    columns = len(study.inputs.names if study.inputs is not None else ()) + (
+        0 if study.test_points is None else len(study.test_points.columns))
+    try:
+        check_design_size(int(n or 1) * points, columns + 20, "design.n" if study.inputs is not None else "test_matrix")
+    except ValueError as exc:
+        where, _, message = str(exc).partition(": ")
+        raise SchemaError(where, message) from None

@@ -34,7 +34,8 @@ from uqspline.studies.registry import KINDS, StudyKind
 from uqspline.studies.schema.common import EXECUTORS
 from uqspline.studies.spec import (MANIFEST_FILE, STORE_FILE, ExecutionSpec, Study, StudyError, model_columns)
 from uqspline.studies.store import FAILED, EvaluationStore, canonical_json, context_hash, evaluation_keys
-from uqspline.util.atomic import atomic_write_json
+from uqspline.studies.guards import check_output_folder, check_scheduler, scheduler_from_environment
+from uqspline.util.atomic import atomic_write_json, remove_stale_temporaries
 from uqspline.util.jsonable import jsonable
 
 __all__ = ["MODEL_MODULES", "StudyEvaluation", "StudyOutcome", "StudyRun", "evaluation_context", "resolve_execution",
@@ -202,36 +203,8 @@ def _now() -> str:
     return datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
 
 
-def run_study(path: str | os.PathLike[str], executor: str | None = None, workers: int | None = None,
-              scheduler: str | None = None, quiet: bool = False, report: bool = False, *,
-              kinds: Mapping[str, StudyKind] | None = None) -> StudyOutcome:
-    """Run a study file: validate it, then run its kind and write the manifest.
-
-    Parameters
-    ----------
-    path : study TOML file.
-    executor, workers, scheduler : override ``[execution]`` (``uqspline run --executor ...``).
-        ``scheduler`` implies ``dask``; ``dask`` without a scheduler starts a LocalCluster.
-    quiet : no progress bar (the one-line summary is still printed).
-    report : ``uqspline report``: only for kinds that write a report.
-    kinds : the registry (default :data:`KINDS`).
-
-    Nothing is written when the study is invalid (:class:`StudyError`, exit code 2 on the
-    command line). ``manifest.json`` is written with ``"state": "running"`` before the
-    evaluations and rewritten with ``"complete"`` at the end.
-    """
-    started, started_utc = time.perf_counter(), _now()
-    kinds = KINDS if kinds is None else kinds
-    study = load_study(path, kinds=kinds)
-    kind = kinds[study.kind]
-    if report and not kind.reports:
-        raise StudyError(f"{study.path}: kind {study.kind!r} writes no report; use `uqspline run`")
-    execution = resolve_execution(study.execution, executor, workers, scheduler)
-    load_s = time.perf_counter() - started
-    out = study.output_dir
-    out.mkdir(parents=True, exist_ok=True)
-    run = StudyRun(study, out, execution, quiet=quiet, report=report)
-    manifest: dict[str, Any] = {
+def _manifest(study: Study, execution: ExecutionSpec, started_utc: str) -> dict[str, Any]:
+    return {
         "state": "running",
         "study": {"name": study.name, "kind": study.kind, "description": study.description,
                   "file": str(study.path), "file_sha256": study.file_sha256},
@@ -250,8 +223,61 @@ def run_study(path: str | os.PathLike[str], executor: str | None = None, workers
         "argv": list(sys.argv),
         "started_utc": started_utc,
     }
+
+
+def prepare_run(path: str | os.PathLike[str], executor: str | None = None, workers: int | None = None,
+                scheduler: str | None = None, *, report: bool = False, output: str | os.PathLike[str] | None = None,
+                force: bool = False, kinds: Mapping[str, StudyKind] | None = None) -> tuple[Study, ExecutionSpec]:
+    """Everything :func:`run_study` checks before it writes: the study file, the kind, the
+    execution (a given scheduler answers), the output folder (``docs/security.md``)."""
+    kinds = KINDS if kinds is None else kinds
+    study = load_study(path, kinds=kinds)
+    if output is not None:
+        study = dataclasses.replace(study, output_dir=Path(output).resolve())
+    if report and not kinds[study.kind].reports:
+        raise StudyError(f"{study.path}: kind {study.kind!r} writes no report; use `uqspline run`")
+    execution = resolve_execution(study.execution, executor, workers, scheduler or scheduler_from_environment())
+    check_output_folder(study.output_dir, study.path, study.name, given_on_command_line=output is not None,
+                        force=force)
+    if execution.scheduler is not None:
+        check_scheduler(execution.scheduler)
+    return study, execution
+
+
+def run_study(path: str | os.PathLike[str], executor: str | None = None, workers: int | None = None,
+              scheduler: str | None = None, quiet: bool = False, report: bool = False, *,
+              output: str | os.PathLike[str] | None = None, force: bool = False,
+              kinds: Mapping[str, StudyKind] | None = None) -> StudyOutcome:
+    """Run a study file: validate it, then run its kind and write the manifest.
+
+    Parameters
+    ----------
+    path : study TOML file.
+    executor, workers, scheduler : override ``[execution]`` (``uqspline run --executor ...``).
+        ``scheduler`` (or ``UQSPLINE_DASK_SCHEDULER``) implies ``dask``; ``dask`` without a
+        scheduler starts a LocalCluster. A study file never names a scheduler.
+    quiet : no progress bar (the one-line summary is still printed).
+    report : ``uqspline report``: only for kinds that write a report.
+    output : an output folder named on the command line (instead of ``[study] output``).
+    force : write into an output folder that holds other files than this study's outputs.
+    kinds : the registry (default :data:`KINDS`).
+
+    Nothing is written when the study is invalid (:class:`StudyError`, exit code 2 on the
+    command line). ``manifest.json`` is written with ``"state": "running"`` before the
+    evaluations and rewritten with ``"complete"`` at the end.
+    """
+    started, started_utc = time.perf_counter(), _now()
+    kinds = KINDS if kinds is None else kinds
+    study, execution = prepare_run(path, executor, workers, scheduler, report=report, output=output, force=force,
+                                   kinds=kinds)
+    load_s = time.perf_counter() - started
+    out = study.output_dir
+    out.mkdir(parents=True, exist_ok=True)
+    remove_stale_temporaries(out)
+    run = StudyRun(study, out, execution, quiet=quiet, report=report)
+    manifest = _manifest(study, execution, started_utc)
     atomic_write_json(jsonable(manifest), out / MANIFEST_FILE)
-    details = dict(kind.handler(run) or {})
+    details = dict(kinds[study.kind].handler(run) or {})
     results = details.pop("results", None)
     summary = details.pop("summary", None)
     manifest.update(state="complete", finished_utc=_now(), kind_details=details,
@@ -281,7 +307,7 @@ def study_status(path: str | os.PathLike[str], *, kinds: Mapping[str, StudyKind]
     store_path = study.output_dir / STORE_FILE
     found: dict[str, dict[str, Any]] = {}
     if store_path.is_file():
-        with EvaluationStore(store_path) as store:
+        with EvaluationStore(store_path, read_only=True) as store:
             found = store.fetch(keys)
     failed = sum(1 for r in found.values() if r["status"] == FAILED)
     done = len(found) - failed

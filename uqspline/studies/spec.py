@@ -17,6 +17,7 @@ from uqspline.physics.lubrication import LUBRICATION_INPUTS
 from uqspline.rig import Rig
 from uqspline.uq.designs import Design
 from uqspline.uq.inputs import InputSpace
+from uqspline.util.errors import InputError
 
 __all__ = ["AnalysisSettings", "DesignSpec", "ExecutionSpec", "LABEL_COLUMNS", "Study", "StudyError",
            "model_columns"]
@@ -28,7 +29,7 @@ STORE_FILE, MANIFEST_FILE, DESIGN_FILE = "store.sqlite", "manifest.json", "desig
 RESULTS_FILE, RESULTS_CSV, SUMMARY_FILE = "results.parquet", "results.csv", "summary_by_test_point.csv"
 
 
-class StudyError(ValueError):
+class StudyError(InputError):
     """A study file is invalid; the message names the file, the line (when found) and the key."""
 
 

@@ -39,6 +39,7 @@ Examples
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import datetime
 import json
@@ -46,7 +47,7 @@ import os
 import socket
 import sqlite3
 import types
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -62,6 +63,7 @@ __all__ = [
     "FAILED",
     "EvaluationStore",
     "StoreCounts",
+    "StoreError",
     "canonical_json",
     "context_hash",
     "evaluation_keys",
@@ -162,12 +164,22 @@ class EvaluationStore:
     killed; only a power cut may lose the last few commits, never corrupt the file.
     """
 
-    def __init__(self, path: str | os.PathLike[str], *, timeout_s: float = 60.0) -> None:
+    def __init__(self, path: str | os.PathLike[str], *, timeout_s: float = 60.0, read_only: bool = False) -> None:
         if not timeout_s > 0:
             raise ValueError(f"timeout_s must be > 0, got {timeout_s!r}")
         self.path = Path(path)
+        self.read_only = read_only
         if not self.path.parent.is_dir():
             raise FileNotFoundError(f"folder of store path does not exist: {str(self.path.parent)!r}")
+        if read_only:
+            self._connection = _read_only_connection(self.path, timeout_s)
+            return
+        try:
+            self._open(timeout_s)
+        except sqlite3.Error as exc:
+            raise StoreError(f"evaluation store {self.path}: {exc}") from exc
+
+    def _open(self, timeout_s: float) -> None:
         # isolation_level=None: no implicit transactions; every write below says BEGIN IMMEDIATE
         # itself, which takes the write lock up front (waiting up to busy_timeout) instead of
         # failing half-way through on a lock upgrade.
@@ -205,6 +217,15 @@ class EvaluationStore:
     def _transaction(self) -> _Transaction:
         return _Transaction(self._connection)
 
+    @contextlib.contextmanager
+    def _named_errors(self) -> Iterator[None]:
+        """An SQLite failure (disk full, read-only file, I/O error) as a :class:`StoreError`
+        naming the file."""
+        try:
+            yield
+        except sqlite3.Error as exc:
+            raise StoreError(f"evaluation store {self.path}: {exc}") from exc
+
     def __enter__(self) -> EvaluationStore:
         return self
 
@@ -234,6 +255,11 @@ class EvaluationStore:
         """
         keys = list(dict.fromkeys(keys))
         found: dict[str, dict[str, Any]] = {}
+        with self._named_errors():
+            self._fetch_into(found, keys, include_failed)
+        return found
+
+    def _fetch_into(self, found: dict[str, dict[str, Any]], keys: list[str], include_failed: bool) -> None:
         for start in range(0, len(keys), _LOOKUP_BATCH):
             batch = keys[start : start + _LOOKUP_BATCH]
             placeholders = ",".join("?" * len(batch))
@@ -244,7 +270,6 @@ class EvaluationStore:
             for key, outputs, status, message in rows:
                 if include_failed or status != FAILED:
                     found[key] = decode_record(outputs, status, message)
-        return found
 
     def put_records(
         self,
@@ -277,7 +302,7 @@ class EvaluationStore:
              record.get(MESSAGE_COLUMN) or "", created, worker)
             for key, parameter, record in zip(keys, parameters, records)
         ]
-        with self._transaction():
+        with self._named_errors(), self._transaction():
             self._connection.execute(
                 "INSERT OR IGNORE INTO contexts (context_hash, context, created_utc) VALUES (?, ?, ?)",
                 (digest, context, created),
@@ -351,6 +376,28 @@ class EvaluationStore:
             {name: [row[i] for row in rows] for i, name in ((0, "key"), (5, "created_utc"), (6, "worker"))}
         )
         return pd.concat([parameters, outputs, provenance], axis=1)
+
+
+class StoreError(OSError):
+    """The store file cannot be opened, read or written; the message names the file and the cause."""
+
+
+def _read_only_connection(path: Path, timeout_s: float) -> sqlite3.Connection:
+    """A connection that never writes: ``mode=ro``, or ``immutable=1`` where the folder is read-only
+    (a WAL database needs its shared-memory file, which a read-only folder cannot hold; nothing can
+    be writing the store there)."""
+    if not path.is_file():
+        raise StoreError(f"evaluation store {path}: no such file")
+    uri = path.resolve().as_uri()
+    last: sqlite3.Error | None = None
+    for options in ("mode=ro", "mode=ro&immutable=1"):
+        try:
+            connection = sqlite3.connect(f"{uri}?{options}", uri=True, timeout=timeout_s, isolation_level=None)
+            connection.execute("SELECT value FROM meta WHERE name = 'schema_version'").fetchone()
+            return connection
+        except sqlite3.Error as exc:
+            last = exc
+    raise StoreError(f"evaluation store {path}: {last}") from last
 
 
 class _Transaction:

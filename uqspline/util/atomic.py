@@ -29,6 +29,8 @@ __all__ = [
     "atomic_write_text",
     "atomic_write_json",
     "atomic_write_dataframe",
+    "remove_stale_temporaries",
+    "spreadsheet_safe",
 ]
 
 _PARQUET_SUFFIXES = (".parquet", ".pq")
@@ -61,8 +63,10 @@ def _replace_on_success(path: str | os.PathLike[str]) -> Iterator[Path]:
     folder = target.parent
     if not folder.is_dir():
         raise FileNotFoundError(f"folder of path does not exist: {str(folder)!r}")
+    # The writer's PID in the name: a later run can tell debris of a killed write
+    # (remove_stale_temporaries) from the file a live process is writing.
     descriptor, temporary_name = tempfile.mkstemp(
-        dir=folder, prefix=f".{target.name}.", suffix=".tmp"
+        dir=folder, prefix=f".{target.name}.{os.getpid()}.", suffix=".tmp"
     )
     os.close(descriptor)
     temporary = Path(temporary_name)
@@ -75,10 +79,12 @@ def _replace_on_success(path: str | os.PathLike[str]) -> Iterator[Path]:
         with open(temporary, "rb+") as written:
             os.fsync(written.fileno())
         os.replace(temporary, target)
-    except BaseException:
+    except BaseException as exc:
         # BaseException on purpose: Ctrl-C in the middle of a write must not leave debris either.
         with contextlib.suppress(FileNotFoundError):
             temporary.unlink()
+        if isinstance(exc, OSError) and exc.filename is None:  # e.g. a full disk: say which file
+            raise OSError(exc.errno, exc.strerror or str(exc), str(target)) from exc
         raise
     _fsync_folder(folder)
 
@@ -95,6 +101,67 @@ def _fsync_folder(folder: Path) -> None:
         pass
     finally:
         os.close(descriptor)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's live process
+        return True
+    return True
+
+
+def remove_stale_temporaries(folder: str | os.PathLike[str]) -> list[Path]:
+    """Remove the temporary files that writes killed in ``folder`` (and below) left (``.NAME.PID.XXXX.tmp``
+    whose process is gone); the files of live writers stay. Returns what was removed."""
+    removed = []
+    folder = Path(folder)
+    if not folder.is_dir():
+        return removed
+    for candidate in folder.rglob(".*.tmp"):
+        parts = candidate.name.rsplit(".", 3)  # [".NAME", PID, random, "tmp"]
+        if len(parts) != 4 or not parts[1].isdigit() or _alive(int(parts[1])):
+            continue
+        with contextlib.suppress(FileNotFoundError):
+            candidate.unlink()
+            removed.append(candidate)
+    return removed
+
+
+_FORMULA_STARTS = ("=", "+", "-", "@", "\t", "\r")
+
+
+def _runs_as_formula(value: Any) -> bool:
+    if not isinstance(value, str) or not value.startswith(_FORMULA_STARTS):
+        return False
+    try:
+        float(value)  # "-0.31" is a number to a spreadsheet too
+    except ValueError:
+        return True
+    return False
+
+
+def spreadsheet_safe(df: Any) -> Any:
+    """``df`` with every text cell that a spreadsheet would run as a formula (one starting with
+    ``=``, ``+``, ``-``, ``@``, a tab or a carriage return, and is not a number) prefixed with
+    ``'``; numbers are left as they are. Returns ``df`` itself when no cell needs it."""
+    import pandas as pd
+
+    text_columns = [c for c in df.columns if df[c].dtype == object or pd.api.types.is_string_dtype(df[c].dtype)]
+    changed = {}
+    for column in text_columns:
+        values = df[column]
+        risky = values.map(_runs_as_formula)
+        if risky.any():
+            changed[column] = values.where(~risky, "'" + values.astype(str))
+    if not changed:
+        return df
+    out = df.copy()
+    for column, values in changed.items():
+        out[column] = values
+    return out
 
 
 def _write_with(path: str | os.PathLike[str], writer: Callable[[Path], None]) -> Path:
@@ -169,7 +236,8 @@ def atomic_write_dataframe(df: Any, path: str | os.PathLike[str], *, index: bool
     Notes
     -----
     CSV floats are written with pandas' default formatting, which is ``repr`` and therefore
-    round-trips float64 exactly; Parquet stores the binary values.
+    round-trips float64 exactly; Parquet stores the binary values. Text cells of a CSV that a
+    spreadsheet would run as a formula are written with a leading ``'`` (:func:`spreadsheet_safe`).
     """
     import pandas as pd  # local: keeps this module importable without pandas for bytes/text
 
@@ -190,7 +258,9 @@ def atomic_write_dataframe(df: Any, path: str | os.PathLike[str], *, index: bool
                 "path must end in .parquet, .pq, .csv or .csv.gz, got " f"{str(path)!r}"
             )
 
+        safe = spreadsheet_safe(df)
+
         def write(temporary: Path) -> None:
-            df.to_csv(temporary, index=index, compression=compression)
+            safe.to_csv(temporary, index=index, compression=compression)
 
     return _write_with(path, write)

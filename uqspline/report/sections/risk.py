@@ -13,7 +13,6 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -25,36 +24,16 @@ from uqspline.report.page import Report
 from uqspline.report.sections.risk_figures import (figure_locked_vs_torque, figure_map_at_mcos,
                                                    figure_probability_map, format_setting, setting_column,
                                                    setting_display)
-from uqspline.report.sections.risk_results import MapResult, RiskResults
+from uqspline.report.sections.risk_results import MapResult, RiskPage, RiskResults
+from uqspline.report.sections.risk_review import (add_actions_section, add_method_section, add_ranking_section,
+                                                  add_review_section)
 from uqspline.uq.inputs import InputSpace
 from uqspline.uq.risk.config import InputSource
 
-__all__ = ["CURVE_FILE", "RiskPage", "add_provenance", "risk_report"]
+__all__ = ["CURVE_FILE", "add_provenance", "input_table", "risk_report"]
 
 #: The full P-against-speed curve, written beside the page.
 CURVE_FILE = "p_unstable_vs_speed.csv"
-
-
-@dataclass
-class RiskPage:
-    """The page being built, the results it shows and the key results collected on the way."""
-
-    report: Report
-    results: RiskResults
-    key_results: dict[str, Any] = field(default_factory=dict)
-
-    @property
-    def level_txt(self) -> str:
-        """The confidence level as the page writes it (``95 %``)."""
-        return f"{100 * self.results.config.confidence:g} %"
-
-    @property
-    def mcos(self) -> float:
-        return self.results.config.max_continuous_speed_rpm
-
-    def fixed_text(self, fixed: Mapping[str, float]) -> str:
-        """The other settings of a map as the page writes them."""
-        return ", ".join(format_setting(k, v) for k, v in fixed.items())
 
 
 # ----------------------------------------------------------------------------------------------
@@ -139,8 +118,9 @@ def _add_posterior_diagnostics(page: RiskPage) -> None:
     report.add_table(source.summary, caption=f"Calibration posterior diagnostics (ArviZ summary of "
                      f"{source.file.name}: R-hat, bulk and tail effective sample sizes)")
     bad = source.summary[source.summary["r_hat"] > 1.01] if "r_hat" in source.summary else source.summary[:0]
-    report.add_paragraph(f"Divergent transitions: {source.divergences if source.divergences is not None else 'not recorded'}; "
-                         f"chains: {source.n_chains}; file SHA-256 {source.file_sha256}.")
+    divergences = source.divergences if source.divergences is not None else "not recorded"
+    report.add_paragraph(f"Divergent transitions: {divergences}; chains: {source.n_chains}; "
+                         f"file SHA-256 {source.file_sha256}.")
     if len(bad):
         report.add_warning(f"R-hat above 1.01 for {', '.join(map(str, bad['variable']))}: the posterior may not "
                            "have converged.")
@@ -177,9 +157,10 @@ def _add_reference_estimate(page: RiskPage) -> None:
 def _add_speed_figures(page: RiskPage) -> None:
     r = page.results
     page.report.add_figure(plot_p_unstable_vs_speed(r.curve, max_operating_speed_rpm=page.mcos),
-                           caption=f"P(unstable) against running speed at the reference point ({_reference_text(page)}); "
-                                   f"band: {page.level_txt} Clopper–Pearson interval of the Monte Carlo estimate "
-                                   f"(sampling error of {len(r.reference)} samples under the {r.source.kind}).")
+                           caption="P(unstable) against running speed at the reference point "
+                                   f"({_reference_text(page)}); band: {page.level_txt} Clopper–Pearson interval of "
+                                   f"the Monte Carlo estimate (sampling error of {len(r.reference)} samples under the "
+                                   f"{r.source.kind}).")
     page.report.add_figure(plot_p_unstable_vs_speed(r.curve, max_operating_speed_rpm=page.mcos, log_scale=True),
                            caption="The same on a logarithmic scale; open triangles: speeds with no unstable sample, "
                                    "drawn at their one-sided upper bound.")
@@ -210,10 +191,8 @@ def _add_envelope_curve(page: RiskPage) -> None:
 
 def _add_speed_section(page: RiskPage) -> None:
     page.report.add_heading("P(unstable) against running speed")
-    _add_reference_estimate(page)
-    _add_speed_figures(page)
-    _add_speed_table(page)
-    _add_envelope_curve(page)
+    for add in (_add_reference_estimate, _add_speed_figures, _add_speed_table, _add_envelope_curve):
+        add(page)
 
 
 def _quantile(q: pd.DataFrame, level: float) -> float:
@@ -328,9 +307,6 @@ def _insert_summary(report: Report, position: int, items: Mapping[str, Any]) -> 
 
 def risk_report(results: RiskResults) -> Report:
     """The risk page of ``results`` (without its provenance: :func:`add_provenance`)."""
-    from uqspline.report.sections.risk_review import (add_actions_section, add_method_section,
-                                                      add_ranking_section, add_review_section)
-
     page = RiskPage(Report(f"Instability risk: {results.name}"), results)
     _add_introduction(page)
     summary_at = len(page.report._blocks)  # the summary goes here once the numbers are known

@@ -15,7 +15,7 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import FormatStrFormatter
 
 from uqspline.physics.lubrication import OIL_FLOW
-from uqspline.report.figures import axis_label, new_figure, plot_probability_map
+from uqspline.report.figures import axis_label, label_axes, new_figure, plot_probability_map
 from uqspline.uq.risk import ProbabilityMap
 
 __all__ = [
@@ -97,13 +97,7 @@ def figure_histogram(values, *, xlabel: str, limits: Sequence[tuple[float, str]]
     ax.hist(v, bins=bins, color="tab:gray", alpha=0.7, label=f"{v.size} samples")
     for (x, label), style in zip(limits, ("--", ":", "-.", "-")):
         ax.axvline(x, color="tab:red", linestyle=style, label=label)
-    ax.set_xlabel(xlabel)
-    ax.set_ylabel("Samples per bin")
-    ax.grid(True, alpha=0.3)
-    ax.legend(loc="best", fontsize="small")
-    if title:
-        ax.set_title(title)
-    return fig
+    return label_axes(fig, ax, xlabel, "Samples per bin", title)
 
 
 def figure_probability_map(pmap, parameter: str) -> Figure:

@@ -1,8 +1,9 @@
 """What the risk report shows: the results of a risk analysis, computed before the page is built.
 
 The risk study kind fills these from its runs; :mod:`uqspline.report.sections.risk` turns them
-into the page. Settings are in SI units unless a column says otherwise; table columns named
-``setting`` are in the unit the setting is shown in (:func:`~.risk_figures.setting_display`).
+into the page, through a :class:`RiskPage` (the page being built with the results it shows).
+Settings are in SI units unless a column says otherwise; table columns named ``setting`` are in
+the unit the setting is shown in (:func:`~.risk_figures.setting_display`).
 """
 from __future__ import annotations
 
@@ -13,12 +14,14 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from uqspline.report.page import Report
+from uqspline.report.sections.risk_figures import format_setting
 from uqspline.rig import Rig
 from uqspline.uq.inputs import InputSpace
 from uqspline.uq.risk import ComplianceCheck, ProbabilityMap, ThresholdDistribution
 from uqspline.uq.risk.config import InputSource, MapSpec, RiskConfig
 
-__all__ = ["ActionResult", "CriticalResult", "MapResult", "RiskResults", "SensitivityResult"]
+__all__ = ["ActionResult", "CriticalResult", "MapResult", "RiskPage", "RiskResults", "SensitivityResult"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -88,9 +91,10 @@ class RiskResults:
 
     name: str
     rig: Rig
-    rig_file: str
+    rig_file: str  # as the page shows it
     speed_range_rpm: tuple[float, float]
     overrides: Mapping[str, Any]
+    #: The resolved [risk] table, the uncertain inputs and where they come from.
     config: RiskConfig
     space: InputSpace
     source: InputSource
@@ -115,4 +119,25 @@ class RiskResults:
     sobol: pd.DataFrame | None = None
     actions: tuple[ActionResult, ...] = ()
     validation: pd.DataFrame | None = None
-    provenance: Mapping[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class RiskPage:
+    """The page being built, the results it shows and the key results collected on the way."""
+
+    report: Report
+    results: RiskResults
+    key_results: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def level_txt(self) -> str:
+        """The confidence level as the page writes it (``95 %``)."""
+        return f"{100 * self.results.config.confidence:g} %"
+
+    @property
+    def mcos(self) -> float:
+        return self.results.config.max_continuous_speed_rpm
+
+    def fixed_text(self, fixed: Mapping[str, float]) -> str:
+        """The other settings of a map as the page writes them."""
+        return ", ".join(format_setting(k, v) for k, v in fixed.items())

@@ -28,14 +28,13 @@ from uqspline.rig import Rig
 from uqspline.studies.schema import SchemaError, Table
 from uqspline.studies.schema.calibration import CALIBRATION, TABLES
 from uqspline.uq.calibration import (MODEL_PARAMETERS, PARAMETERS, CalibrationData, ForwardThresholds, PriorError,
-                                     PriorSpec, SamplerResult, ThresholdSurrogate, best_fit_misfit, build_model,
-                                     check_surrogate_options, divergences, fit_threshold_surrogate, identification,
-                                     load_calibration_data, log_marginal_likelihood, log_predictive_density,
-                                     model_comparison, posterior_draws, posterior_predictive,
+                                     PriorSpec, RigConstants, SamplerResult, ThresholdSurrogate, best_fit_misfit,
+                                     build_model, check_surrogate_options, divergences, fit_threshold_surrogate,
+                                     identification, load_calibration_data, log_marginal_likelihood,
+                                     log_predictive_density, model_comparison, posterior_draws, posterior_predictive,
                                      posterior_predictive_table, posterior_summary, prior_draws, priors_from_config,
                                      rig_constants, run_nuts, run_smc, sampler_agreement, validate_surrogate,
                                      where_divergent, write_posterior)
-from uqspline.uq.calibration.constants import RigConstants
 from uqspline.util.atomic import atomic_write_dataframe, atomic_write_json
 
 if TYPE_CHECKING:

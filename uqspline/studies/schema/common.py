@@ -39,7 +39,7 @@ EXECUTION = Table({
     "executor": Field("str", "processes", choices=EXECUTORS, doc="serial, processes or dask"),
     "workers": Field("int", low=1, doc="worker processes (default: all cores)"),
     "chunk_size": Field("int", low=1, doc="rows per model call and store transaction"),
-    "scheduler": Field("str", doc="address of a Dask scheduler (executor 'dask' only)"),
+    "scheduler": Field("any", doc="refused: the scheduler comes from --scheduler or UQSPLINE_DASK_SCHEDULER"),
     "retry_failed": Field("bool", False, doc="evaluate stored failures again"),
 }, doc="[execution]: how the evaluations run")
 

@@ -22,8 +22,9 @@ MAP = Table({
                    doc="the other settings of the map (default: their reference values)"),
     "action": Field("str", "none", choices=ACTIONS,
                     doc="search the smallest/largest level whose one-sided upper bound is below the target"),
-    "confirm_n": Field("int", low=0, doc="stage-2 samples at a level with no instability (default: enough to show "
-                                         "the target with no event, rounded up to a power of 2, with an action; else 0)"),
+    "confirm_n": Field("int", low=0, doc="stage-2 samples at a level with no instability (default: enough to "
+                                         "show the target with no event, rounded up to a power of 2, with an "
+                                         "action; else 0)"),
 }, doc="[risk.maps.NAME]: P(unstable) over running speed × one operating setting")
 
 CRITICAL_SPEEDS = Table({

@@ -61,6 +61,23 @@ class SettingSearch:
     samples_needed: int
 
 
+def _setting_table(df: pd.DataFrame, setting_column: str, indicator_column: str, target: float,
+                   confidence: float, direction: str, needed: int) -> pd.DataFrame:
+    """Per setting, in search order: ``setting, n, k, p, upper_one_sided, resolvable, qualifies``."""
+    indicator = _as_indicator(df[indicator_column].to_numpy(), indicator_column)
+    frame = pd.DataFrame({"setting": df[setting_column].to_numpy(), "event": indicator})
+    table = frame.groupby("setting", sort=True)["event"].agg(n="size", k="sum").reset_index()
+    if direction == "largest":
+        table = table.iloc[::-1].reset_index(drop=True)
+    n = table["n"].to_numpy()
+    k = table["k"].to_numpy()
+    table["p"] = k / n
+    table["upper_one_sided"] = _clopper_pearson(k, n, confidence)["upper_one_sided"]
+    table["resolvable"] = n >= needed
+    table["qualifies"] = table["upper_one_sided"] < target
+    return table
+
+
 def minimum_setting_for_target(
     df: pd.DataFrame,
     setting_column: str,
@@ -92,17 +109,9 @@ def minimum_setting_for_target(
             raise ValueError(f"column {column!r} not in df (columns: {list(df.columns)})")
     if not pd.api.types.is_numeric_dtype(df[setting_column]) or df[setting_column].isna().any():
         raise ValueError(f"{setting_column} must be numeric without missing values")
-    indicator = _as_indicator(df[indicator_column].to_numpy(), indicator_column)
-    frame = pd.DataFrame({"setting": df[setting_column].to_numpy(), "event": indicator})
-    table = frame.groupby("setting", sort=True)["event"].agg(n="size", k="sum").reset_index()
-    if direction == "largest":
-        table = table.iloc[::-1].reset_index(drop=True)
+    table = _setting_table(df, setting_column, indicator_column, target, confidence, direction, needed)
     n = table["n"].to_numpy()
     k = table["k"].to_numpy()
-    table["p"] = k / n
-    table["upper_one_sided"] = _clopper_pearson(k, n, confidence)["upper_one_sided"]
-    table["resolvable"] = n >= needed
-    table["qualifies"] = table["upper_one_sided"] < target
     level = _format_confidence(confidence)
 
     def result(setting, estimate, explanation) -> SettingSearch:

@@ -55,23 +55,10 @@ from uqspline.uq.sensitivity.sobol import (
 )
 
 __all__ = [
-    "CENSORING_STATUSES",
-    "FAILED_POLICIES",
-    "STATUSES",
-    "CensoredOutputError",
-    "Model",
-    "ModelEvaluationError",
-    "MorrisResult",
-    "OutputScreen",
-    "SensitivityResult",
-    "SobolResult",
-    "censored_masks",
-    "evaluate_model",
-    "morris_screening",
-    "pawn_analysis",
-    "pawn_noise_level",
-    "plot_convergence",
-    "screen_output",
-    "sobol_analysis",
-    "sobol_convergence",
+    # the model contract and the screening of its outputs (uqspline.uq.screening)
+    "CENSORING_STATUSES", "FAILED_POLICIES", "STATUSES", "CensoredOutputError", "Model", "ModelEvaluationError",
+    "OutputScreen", "censored_masks", "evaluate_model", "screen_output",
+    # the analyses
+    "MorrisResult", "SensitivityResult", "SobolResult", "morris_screening", "pawn_analysis", "pawn_noise_level",
+    "plot_convergence", "sobol_analysis", "sobol_convergence",
 ]

@@ -6,7 +6,7 @@ from __future__ import annotations
 import inspect
 import math
 from collections.abc import Collection
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -26,12 +26,13 @@ from uqspline.uq.surrogate.basis import (
 )
 from uqspline.uq.surrogate.checks import NotFittedError, check_statuses
 from uqspline.uq.surrogate.pce import PolynomialChaos
+from uqspline.uq.surrogate.validation import Record
 
 __all__ = ["ProbabilityClassifier", "ProbabilityEstimate", "probability_below"]
 
 
 @dataclass(frozen=True)
-class ProbabilityEstimate:
+class ProbabilityEstimate(Record):
     """A probability under the input uncertainty, with a sampling confidence interval.
 
     The interval covers the sampling error of the estimate only, not the surrogate's or the
@@ -45,9 +46,6 @@ class ProbabilityEstimate:
     n: int
     method: str
     seed: int
-
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
 
 
 def probability_below(

@@ -13,7 +13,14 @@ from uqspline.uq.surrogate.checks import finite_values
 if TYPE_CHECKING:
     import matplotlib.figure
 
-__all__ = ["Surrogate", "ValidationResult", "parity_plot", "validate"]
+__all__ = ["Record", "Surrogate", "ValidationResult", "parity_plot", "validate"]
+
+
+class Record:
+    """A frozen dataclass of numbers whose manifest entry is its fields."""
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
 
 
 class Surrogate(Protocol):
@@ -23,7 +30,7 @@ class Surrogate(Protocol):
 
 
 @dataclass(frozen=True)
-class ValidationResult:
+class ValidationResult(Record):
     """Accuracy of a surrogate on held-out data.
 
     Attributes
@@ -42,9 +49,6 @@ class ValidationResult:
     relative_rmse: float
     max_abs_error: float
     n: int
-
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
 
 
 def validate(surrogate: Surrogate, samples: pd.DataFrame, y: Any) -> ValidationResult:

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from uqspline.report.sections.risk import CURVE_FILE
 from uqspline.report.sections.risk_figures import setting_column, setting_display
 from uqspline.report.sections.risk_results import MapResult, RiskResults
 from uqspline.studies.kinds.risk.actions import action_result
@@ -28,9 +29,6 @@ from uqspline.uq.risk import threshold_distribution
 from uqspline.uq.risk.config import InputSource, MapSpec, RiskConfig
 
 __all__ = ["CURVE_FILE", "analyse", "extra_files", "headline", "seeds", "shown"]
-
-CURVE_FILE = "p_unstable_vs_speed.csv"
-
 
 def seeds(study: Any) -> dict[str, int]:
     """The seed of the design and those derived from it for the other blocks and the surrogate."""

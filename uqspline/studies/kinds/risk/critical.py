@@ -53,7 +53,8 @@ def _peak_response(evaluator, speeds_rad_s: np.ndarray) -> np.ndarray:
     return table.pivot_table(index="speed_rpm", columns="node", values="amplitude_m", sort=True).max(axis=1).to_numpy()
 
 
-def amplification_factor(rig: Rig, sfd_damping_N_s_per_m: float, points: int = 801) -> tuple[float, float, float, float]:
+def amplification_factor(rig: Rig, sfd_damping_N_s_per_m: float, points: int = 801
+                         ) -> tuple[float, float, float, float]:
     """API 684 amplification factor of the first critical speed at an SFD damping, from the
     half-power points of the synchronous unbalance response (``analyses.bode_table``, largest
     amplitude over its default nodes), AF = Nc / (N2 - N1).

@@ -15,7 +15,12 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from uqspline.studies.kinds.sensitivity.config import CENSORED_OUTPUTS, CENSORING, StudyConfig, derived_seed
+from uqspline.studies.kinds.sensitivity.config import (
+    CENSORED_OUTPUTS,
+    CENSORING,
+    StudyConfig,
+    derived_seed,
+)
 from uqspline.studies.kinds.sensitivity.evaluations import Evaluations
 from uqspline.studies.kinds.sensitivity.results import SurrogateOutcome
 from uqspline.studies.store import FAILED

@@ -17,10 +17,9 @@ from dataclasses import dataclass
 from typing import Any
 
 from uqspline.physics.lubrication import LUBRICATION_INPUTS
-from uqspline.rig import Rig
 from uqspline.studies.schema import SchemaError, is_number, join
 from uqspline.studies.schema.sensitivity import MORRIS, PAWN
-from uqspline.studies.spec import AnalysisSettings, DesignSpec, Study
+from uqspline.studies.spec import Study
 from uqspline.uq.inputs import InputSpace
 from uqspline.uq.screening import STATUSES
 
@@ -113,6 +112,10 @@ class SurrogateSpec:
     seed: int = 0
 
 
+def _from_study(attr: str, doc: str) -> property:
+    return property(lambda self: getattr(self.study, attr), doc=doc)
+
+
 @dataclass(frozen=True, eq=False)
 class StudyConfig:
     """A sensitivity or surrogate study: the loaded :class:`~uqspline.studies.spec.Study` and the
@@ -130,31 +133,12 @@ class StudyConfig:
     pawn: PawnSpec | None
     surrogate: SurrogateSpec | None
 
-    @property
-    def name(self) -> str:
-        return self.study.name
-
-    @property
-    def kind(self) -> str:
-        return self.study.kind
-
-    @property
-    def rig(self) -> Rig:
-        """The rig after the study's ``[overrides]``."""
-        return self.study.rig
-
-    @property
-    def space(self) -> InputSpace:
-        return self.study.inputs
-
-    @property
-    def settings(self) -> AnalysisSettings:
-        return self.study.settings
-
-    @property
-    def design(self) -> DesignSpec:
-        """``[design]``: the space-filling design (PAWN, surrogate training, classifiers)."""
-        return self.study.design
+    name = _from_study("name", "The study's name.")
+    kind = _from_study("kind", "``sensitivity`` or ``surrogate``.")
+    rig = _from_study("rig", "The rig after the study's ``[overrides]``.")
+    space = _from_study("inputs", "The uncertain inputs (``[inputs.NAME]``, ``[correlation]``).")
+    settings = _from_study("settings", "``[settings]``.")
+    design = _from_study("design", "``[design]``: the space-filling design (PAWN, surrogate training, classifiers).")
 
     @property
     def lubrication(self) -> dict[str, float]:

@@ -11,6 +11,7 @@ import numpy as np
 import pandas as pd
 
 from uqspline.studies.kinds.sensitivity.config import StudyConfig, derived_seed
+from uqspline.util.jsonable import jsonable
 
 __all__ = ["StudyResult", "SurrogateOutcome", "json_safe", "seeds", "surrogate_record"]
 
@@ -87,19 +88,15 @@ class StudyResult:
 
 
 def json_safe(value: Any) -> Any:
-    """``value`` in plain JSON types (numpy scalars as Python ones, non-finite floats as None)."""
+    """``value`` in plain JSON types (:func:`uqspline.util.jsonable.jsonable`), with non-finite
+    floats as null, as ``results.json`` and the manifest details write them."""
+    if isinstance(value, (float, np.floating)) and not math.isfinite(value):
+        return None
     if isinstance(value, Mapping):
         return {str(k): json_safe(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
         return [json_safe(v) for v in value]
-    if isinstance(value, (np.bool_, bool)):
-        return bool(value)
-    if isinstance(value, (np.integer, int)):
-        return int(value)
-    if isinstance(value, (np.floating, float)):
-        v = float(value)
-        return v if math.isfinite(v) else None
-    return value if value is None or isinstance(value, str) else str(value)
+    return jsonable(value)
 
 
 def seeds(cfg: StudyConfig) -> dict[str, int]:

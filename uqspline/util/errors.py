@@ -1,0 +1,20 @@
+"""The kinds of failure the command line tells apart (exit codes in ``uqspline.cli``).
+
+* :class:`InputError` — bad input from a file or the command line; the message names the field and
+  the value (exit 2; nothing has been written).
+* ``OSError`` (and :class:`uqspline.studies.store.StoreError`) — the operating system refused a
+  read or a write: a read-only folder, a full disk, an unreachable scheduler (exit 1, one line
+  naming the path or address).
+* anything else is a bug (exit 1, with the traceback under ``--debug``).
+"""
+from __future__ import annotations
+
+__all__ = ["InputError", "ConnectionFailed"]
+
+
+class InputError(ValueError):
+    """Bad input (a rig or study file, a parameter name or value, a command-line option)."""
+
+
+class ConnectionFailed(OSError):
+    """A cluster (Dask scheduler) could not be reached; the message names the address."""
