@@ -273,3 +273,47 @@ def test_a_full_disk_is_one_message_and_the_store_stays_intact(tmp_path, capsys)
         with sqlite3.connect(f"file:{root / 'out' / 'store.sqlite'}?mode=ro", uri=True) as db:
             assert db.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
             assert db.execute("SELECT COUNT(*) FROM evaluations").fetchone()[0] >= 2
+
+
+def sensitivity(n_base=16, outputs='["first_critical_speed_rpm"]', rig=None):
+    """mu alone: the first critical speed does not depend on it (a constant output, refused)."""
+    return "\n".join([
+        "[study]", 'name = "sens_probe"', 'kind = "sensitivity"', f'rig = "{rig or RIG}"', 'output = "out"', "",
+        "[settings]", "speed_range_rpm = [2500.0, 4500.0]", "operating_speed_rpm = 4500.0", "",
+        '[inputs.mu]\ndistribution = "uniform"\nlower = 0.1\nupper = 0.45\n',
+        '[inputs.torque_Nm]\ndistribution = "uniform"\nlower = 0.3\nupper = 0.5\n',
+        "[design]", "n = 8", "seed = 1", "", "[execution]", 'executor = "serial"', "",
+        "[sensitivity]", f"outputs = {outputs}", f"n_base = {n_base}", "num_resamples = 20",
+    ])
+
+
+def test_a_sensitivity_design_of_2_to_the_40_is_refused_before_anything_is_written(project, capsys):
+    study = project / "studies" / "study.toml"
+    study.write_text(sensitivity(n_base=2**40))
+    before = _files(project)
+    assert cli.main(["report", str(study)]) == 2
+    err = capsys.readouterr().err
+    assert "sensitivity.n_base: a design of" in err and "GiB" in err, err
+    assert _files(project) == before
+
+
+def test_a_report_whose_analyses_were_all_refused_exits_non_zero(project, capsys):
+    study = project / "studies" / "study.toml"
+    study.write_text(sensitivity())
+    assert cli.main(["report", str(study), "--quiet"]) == 1
+    err = capsys.readouterr().err
+    assert "every analysis the study asks for was refused" in err and "refused.csv" in err, err
+    assert (project / "studies" / "out" / "refused.csv").is_file()
+
+
+def test_names_from_rig_files_are_escaped_in_markdown_and_html(project, capsys):
+    hostile = '<script>alert(1)</script><b onmouseover=alert(2)>x</b>'
+    rig = _rig_with(project, 'name = "dai2023"', f"name = '{hostile}'")
+    study = project / "studies" / "study.toml"
+    study.write_text(sensitivity(outputs='["stability_margin"]', rig=rig))
+    assert cli.main(["report", str(study), "--quiet"]) == 0
+    summary = (project / "studies" / "out" / "summary.md").read_text()
+    import re
+
+    assert not re.search(r"(?<!\\)<(script|b )", summary), "a tag from a name reached summary.md unescaped"
+    assert r"\<script\>" in summary

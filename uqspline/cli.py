@@ -13,7 +13,7 @@ import math
 import sys
 from pathlib import Path
 
-from uqspline.util.errors import InputError
+from uqspline.util.errors import AnalysisRefused, InputError
 
 EXIT_BAD_INPUT = 2
 EXIT_FAILURE = 1
@@ -209,6 +209,9 @@ def main(argv: list[str] | None = None) -> int:
             raise
         _error(str(exc))
         return EXIT_BAD_INPUT
+    except AnalysisRefused as exc:
+        _error(str(exc))
+        return EXIT_FAILURE
     except OSError as exc:
         if args.debug:
             raise

@@ -63,6 +63,11 @@ from uqspline.physics.model import (
 from uqspline.util.blas import single_blas_thread
 from uqspline.rig import Rig, RigError, check_field, expand_name, load_rig
 
+#: The values of the ``status`` output column: the contract every consumer of :func:`forward`
+#: (the store, the UQ layer) checks against. ``stable_in_range`` and ``locked`` are censored.
+STATUSES = ("ok", "stable_in_range", "locked", "failed")
+FAILED = "failed"
+
 # Dotted paths whose change does not need a new assembly (they enter the operating point).
 _FAST_EXACT = {
     "operating.friction_coefficient", "operating.torque_Nm", "operating.sfd_supply_pressure_gauge_Pa",
@@ -115,7 +120,7 @@ def _failed_row(model: RigModel | None, message: str, couplings=()) -> dict:
     row = {"first_critical_speed_rpm": np.nan, "threshold_speed_rpm": np.nan, "censored": False,
            "stability_margin": np.nan, "min_log_decrement": np.nan, "growth_rate_at_operating_1_per_s": np.nan, "whirl_ratio": np.nan,
            "friction_torque_ratio": np.nan, "locked": False, "sfd_damping_N_s_per_m": np.nan,
-           "status": "failed", "message": message, "evaluations": 0}
+           "status": FAILED, "message": message, "evaluations": 0}
     for c in (model.couplings if model is not None else couplings):
         row[f"friction_torque_ratio_{c.name if hasattr(c, 'name') else c}"] = np.nan
     return row

@@ -120,6 +120,12 @@ def _walther(value_mm2_s: float) -> float:
     return float(np.log10(np.log10(value_mm2_s + 0.7)))
 
 
+def _temperature(temperature_C: ArrayLike):
+    t = _as_array("temperature_C", temperature_C)
+    _require("temperature_C", t, t > _ABSOLUTE_ZERO_C, f"> {_ABSOLUTE_ZERO_C}")
+    return t
+
+
 def kinematic_viscosity_from_temperature(
     temperature_C: ArrayLike, oil: Oil = ISO_VG32_TURBINE_OIL
 ) -> FloatOrArray:
@@ -138,8 +144,7 @@ def kinematic_viscosity_from_temperature(
         Kinematic viscosity, m^2/s. Outside the two reference temperatures the value is an
         extrapolation; ASTM D341 considers the form reliable while nu stays above ~2 mm^2/s.
     """
-    t = _as_array("temperature_C", temperature_C)
-    _require("temperature_C", t, t > _ABSOLUTE_ZERO_C, f"> {_ABSOLUTE_ZERO_C}")
+    t = _temperature(temperature_C)
     log_t1 = np.log10(oil.temperature_1_C - _ABSOLUTE_ZERO_C)
     log_t2 = np.log10(oil.temperature_2_C - _ABSOLUTE_ZERO_C)
     w1 = _walther(oil.kinematic_viscosity_1_mm2_s)
@@ -154,17 +159,9 @@ def kinematic_viscosity_from_temperature(
 def oil_density_from_temperature(
     temperature_C: ArrayLike, oil: Oil = ISO_VG32_TURBINE_OIL
 ) -> FloatOrArray:
-    """Density rho(T) = rho_15 (1 - alpha (T - 15 degC)) of ``oil``, kg/m^3.
-
-    Parameters
-    ----------
-    temperature_C : float or array
-        Oil temperature, degC.
-    oil : Oil
-        The oil; default :data:`ISO_VG32_TURBINE_OIL`.
-    """
-    t = _as_array("temperature_C", temperature_C)
-    _require("temperature_C", t, t > _ABSOLUTE_ZERO_C, f"> {_ABSOLUTE_ZERO_C}")
+    """Density rho(T) = rho_15 (1 - alpha (T - 15 degC)) of ``oil`` at ``temperature_C`` (degC), kg/m^3;
+    parameters as :func:`kinematic_viscosity_from_temperature`."""
+    t = _temperature(temperature_C)
     rho = oil.density_15C_kg_m3 * (1.0 - oil.thermal_expansion_per_K * (t - 15.0))
     _require("temperature_C", t, rho > 0, "low enough for a positive linearised density")
     return _out(rho)
@@ -173,19 +170,8 @@ def oil_density_from_temperature(
 def viscosity_from_temperature(
     temperature_C: ArrayLike, oil: Oil = ISO_VG32_TURBINE_OIL
 ) -> FloatOrArray:
-    """Dynamic viscosity mu(T) = rho(T) nu(T) of ``oil``, Pa s.
-
-    Parameters
-    ----------
-    temperature_C : float or array
-        Oil temperature, degC.
-    oil : Oil
-        The oil; default :data:`ISO_VG32_TURBINE_OIL`.
-
-    Returns
-    -------
-    float or ndarray
-        Dynamic viscosity, Pa s.
+    """Dynamic viscosity mu(T) = rho(T) nu(T) of ``oil`` at ``temperature_C`` (degC), Pa s; parameters
+    as :func:`kinematic_viscosity_from_temperature`.
 
     Examples
     --------

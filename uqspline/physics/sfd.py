@@ -226,10 +226,8 @@ def short_bearing_equivalent_stiffness(
 
     Parameters
     ----------
-    geometry : SFDGeometry
-        Damper geometry, film model and orbit eccentricity ratio.
-    viscosity_Pa_s : float or array
-        Dynamic viscosity of the oil, Pa s.
+    geometry, viscosity_Pa_s
+        As :func:`short_bearing_radial_force_coefficient`.
     whirl_frequency_rad_s : float or array
         Whirl frequency w of the orbit, rad/s, >= 0.
 

@@ -38,7 +38,7 @@ from uqspline import __version__
 from uqspline.util.atomic import atomic_write_bytes, atomic_write_dataframe, atomic_write_text
 from uqspline.report.figures import figure_png_bytes
 
-__all__ = ["Report", "readable_number"]
+__all__ = ["Report", "md_escape", "readable_number"]
 
 _PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
@@ -130,7 +130,7 @@ def _cell_value(value):
     return value.item() if hasattr(value, "item") else value
 
 
-def _md_escape(text: str) -> str:
+def md_escape(text: str) -> str:
     """Backslash-escape the characters that Markdown would read as markup."""
     return "".join("\\" + ch if ch in "\\`*_[]<>|#" else ch for ch in str(text))
 
@@ -149,7 +149,7 @@ class _Heading:
         return f"<h{self.level}>{html.escape(self.text)}</h{self.level}>"
 
     def markdown(self) -> str:
-        return f"{'#' * self.level} {_md_escape(self.text)}"
+        return f"{'#' * self.level} {md_escape(self.text)}"
 
 
 @dataclass(frozen=True)
@@ -160,7 +160,7 @@ class _Paragraph:
         return f"<p>{html.escape(self.text)}</p>"
 
     def markdown(self) -> str:
-        return _md_escape(self.text)
+        return md_escape(self.text)
 
 
 @dataclass(frozen=True)
@@ -172,7 +172,7 @@ class _Warning:
         return f'<div class="warning" role="note"><strong>Warning:</strong> {text}</div>'
 
     def markdown(self) -> str:
-        return f"> **Warning:** {_md_escape(self.text)}"
+        return f"> **Warning:** {md_escape(self.text)}"
 
 
 @dataclass(frozen=True, eq=False)
@@ -230,14 +230,14 @@ class _Table:
             return "| " + " | ".join(cells) + " |"
 
         lines = [
-            f"**Table {self.number}.** {_md_escape(self.caption)} ([CSV]({self.csv_name}))",
+            f"**Table {self.number}.** {md_escape(self.caption)} ([CSV]({self.csv_name}))",
             "",
-            line(_md_escape(c) for c in self.frame.columns),
+            line(md_escape(c) for c in self.frame.columns),
             line("---:" if pd.api.types.is_numeric_dtype(t) else "---" for t in self.frame.dtypes),
         ]
         columns = self.frame.columns
         lines += [
-            line(_md_escape(self._cell_text(c, v)) for c, v in zip(columns, row))
+            line(md_escape(self._cell_text(c, v)) for c, v in zip(columns, row))
             for row in self.rows()
         ]
         return "\n".join(lines)
@@ -267,8 +267,8 @@ class _Figure:
 
     def markdown(self) -> str:
         return (
-            f"![{_md_escape(self.alt)}]({self.png_name})\n\n"
-            f"*Figure {self.number}. {_md_escape(self.caption)}*"
+            f"![{md_escape(self.alt)}]({self.png_name})\n\n"
+            f"*Figure {self.number}. {md_escape(self.caption)}*"
         )
 
 
@@ -299,10 +299,10 @@ class _KeyValues:
         )
 
     def markdown(self) -> str:
-        lines = [f"**{_md_escape(self.caption)}**", ""] if self.caption else []
+        lines = [f"**{md_escape(self.caption)}**", ""] if self.caption else []
         lines += ["| key | value |", "| --- | --- |"]
         lines += [
-            f"| {_md_escape(k)} | {_md_escape(self._text(_cell_value(v)))} |"
+            f"| {md_escape(k)} | {md_escape(self._text(_cell_value(v)))} |"
             for k, v in self.items
         ]
         return "\n".join(lines)
@@ -405,7 +405,7 @@ class Report:
 
     def markdown(self) -> str:
         """The Markdown version (figures and tables referenced as files beside it)."""
-        parts = [f"# {_md_escape(self.title)}"] + [block.markdown() for block in self._blocks]
+        parts = [f"# {md_escape(self.title)}"] + [block.markdown() for block in self._blocks]
         return "\n\n".join(parts) + "\n"
 
     def write(self, folder: str | os.PathLike) -> Path:

@@ -108,15 +108,12 @@ def _failed_rows(n_rows: int, message: str) -> pd.DataFrame:
 
 
 def _call_model(model: Model, chunk: pd.DataFrame) -> pd.DataFrame:
-    import pandas as pd
+    from uqspline.uq.screening import output_problem
 
     outputs = model(chunk)
-    if not isinstance(outputs, pd.DataFrame):
-        raise ModelContractError(f"model must return a pandas.DataFrame, got {type(outputs).__name__}")
-    if len(outputs) != len(chunk):
-        raise ModelContractError(f"model returned {len(outputs)} rows for {len(chunk)} samples")
-    if "status" not in outputs.columns:
-        raise ModelContractError(f"model output has no 'status' column (columns: {list(outputs.columns)})")
+    problem = output_problem(outputs, len(chunk))
+    if problem is not None:
+        raise ModelContractError(problem)
     outputs = outputs.reset_index(drop=True)  # also a new object: the attrs set below are ours
     if "message" not in outputs.columns:
         outputs["message"] = ""

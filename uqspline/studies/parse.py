@@ -514,9 +514,11 @@ def _kind_tables(data: Mapping, kind: StudyKind) -> Mapping[str, Any]:
     """The kind's own tables, each read by its schema (a table without one is passed as given)."""
     tables = {}
     for name in kind.tables:
+        schema = kind.schema.get(name)
         if name in data:
-            schema = kind.schema.get(name)
             tables[name] = schema.read(data[name], name) if schema is not None else data[name]
+        elif schema is not None and schema.required:
+            raise SchemaError(name, f"a {kind.name} study needs a [{name}] table ({schema.doc})")
     return types.MappingProxyType(tables)
 
 

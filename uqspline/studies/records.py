@@ -21,12 +21,11 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from uqspline.forward import FAILED, STATUSES
+
 __all__ = ["FAILED", "MESSAGE_COLUMN", "STATUSES", "STATUS_COLUMN", "canonical_json", "context_hash",
            "evaluation_keys", "evaluation_rows", "output_records", "record_problem", "records_to_frame"]
 
-#: Allowed values of the ``status`` output column (the forward-function contract).
-STATUSES = ("ok", "stable_in_range", "locked", "failed")
-FAILED = "failed"
 #: The two output columns every model returns; all others are quantities of interest.
 STATUS_COLUMN = "status"
 MESSAGE_COLUMN = "message"

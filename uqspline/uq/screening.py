@@ -18,10 +18,13 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from uqspline.forward import STATUSES
+
 __all__ = [
     "CENSORING_STATUSES",
     "FAILED_POLICIES",
     "STATUSES",
+    "output_problem",
     "CensoredOutputError",
     "Model",
     "ModelEvaluationError",
@@ -38,7 +41,6 @@ __all__ = [
 
 #: Values of the ``status`` column of a model output, as the forward function returns them
 #: (:func:`uqspline.forward.forward`); the evaluation store checks the same values.
-STATUSES = ("ok", "stable_in_range", "locked", "failed")
 #: Statuses that censor an output listed in ``censored_outputs`` without its own statuses.
 CENSORING_STATUSES = ("stable_in_range", "locked")
 FAILED_POLICIES = ("raise", "drop")
@@ -55,6 +57,19 @@ class CensoredOutputError(ValueError):
 
 
 # -- evaluation and screening ------------------------------------------------------------------
+def output_problem(outputs: object, n_rows: int) -> str | None:
+    """What breaks the output contract of a model given ``n_rows`` samples (a DataFrame, one row
+    per sample, a ``status`` column), or None."""
+    if not isinstance(outputs, pd.DataFrame):
+        return f"model must return a pandas.DataFrame, got {type(outputs).__name__}"
+    if len(outputs) != n_rows:
+        return f"model returned {len(outputs)} rows for {n_rows} samples"
+    if "status" not in outputs.columns:
+        return (f"model output has no 'status' column ({', '.join(STATUSES)}; columns: "
+                f"{list(outputs.columns)})")
+    return None
+
+
 def evaluate_model(model: Model, samples: pd.DataFrame) -> pd.DataFrame:
     """Call ``model(samples)`` and check the contract (rows, ``status``, ``message``).
 
@@ -62,12 +77,9 @@ def evaluate_model(model: Model, samples: pd.DataFrame) -> pd.DataFrame:
     filled with empty strings.
     """
     out = model(samples)
-    if not isinstance(out, pd.DataFrame):
-        raise TypeError(f"model must return a pandas.DataFrame, got {type(out).__name__}")
-    if len(out) != len(samples):
-        raise ValueError(f"model returned {len(out)} rows for {len(samples)} samples")
-    if "status" not in out.columns:
-        raise ValueError("model output has no 'status' column (ok, stable_in_range, locked, failed)")
+    problem = output_problem(out, len(samples))
+    if problem is not None:
+        raise (TypeError if not isinstance(out, pd.DataFrame) else ValueError)(problem)
     out = out.copy()
     out.index = samples.index
     bad = sorted(set(out["status"].astype(str)) - set(STATUSES))

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from uqspline.physics.lubrication import LUBRICATION_INPUTS
+from uqspline.studies.guards import check_design_size
 from uqspline.studies.schema import SchemaError, is_number, join
 from uqspline.studies.schema.sensitivity import MORRIS, PAWN
 from uqspline.studies.spec import Study
@@ -202,6 +203,12 @@ def _sobol_spec(table: Mapping[str, Any], seed: int, space: InputSpace) -> Sobol
     if not _power_of_two(n_base):
         raise SchemaError("sensitivity.n_base", "must be a power of 2 (the balance properties of Sobol' points "
                                                 f"need it), got {n_base!r}")
+    d = len(space.names)
+    rows = n_base * (2 * d + 2 if table["second_order"] else d + 2)
+    try:
+        check_design_size(rows, d + 20, "sensitivity.n_base")
+    except ValueError as exc:
+        raise SchemaError("sensitivity.n_base", str(exc).partition(": ")[2]) from None
     convergence = _convergence_n(table, n_base)
     if not space.is_independent:
         raise SchemaError("sensitivity", "Sobol' indices and Morris screening need independent inputs; the study "

@@ -35,6 +35,7 @@ from uqspline.studies.kinds.sensitivity.write import (
 from uqspline.studies.runner import StudyRun
 from uqspline.studies.spec import STORE_FILE, Study
 from uqspline.studies.store import EvaluationStore
+from uqspline.util.errors import AnalysisRefused
 
 __all__ = ["run", "run_sensitivity_study"]
 
@@ -153,4 +154,7 @@ def run(run: StudyRun) -> dict[str, Any]:
     factory = functools.partial(make_executor, spec.executor, spec.workers, spec.scheduler)
     result = run_sensitivity_study(run.study, run.output_dir, quiet=run.quiet, executor=factory,
                                    chunk_size=spec.chunk_size, retry_failed=spec.retry_failed)
+    if result.refused and not (result.sobol or result.morris or result.pawn or result.surrogates):
+        raise AnalysisRefused(f"{run.study.name}: every analysis the study asks for was refused "
+                              f"({len(result.refused)}); the reasons are in {run.output_dir / 'refused.csv'}")
     return result.manifest()
