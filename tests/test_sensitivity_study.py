@@ -284,8 +284,9 @@ def test_study_runner_resumes_from_the_same_store_and_writes_a_manifest(tiny, tm
                      "--quiet"]) == 0
     manifest = json.loads((tiny.out_dir / "manifest.json").read_text())
     assert manifest["state"] == "complete"
-    # Same store context as the Python call: nothing evaluated again.
-    assert sum(r["evaluated"] for r in manifest["kind_details"]["runs"]) == 0
+    # Same store context as the Python call: nothing evaluated again (this run's record).
+    record = json.loads((tiny.out_dir / "run.json").read_text())
+    assert sum(r["evaluated"] for r in record["kind_details"]["runs"]) == 0
 
 
 def test_study_runner_reports_a_bad_table_with_its_line(tmp_path, capsys):

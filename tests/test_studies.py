@@ -119,12 +119,14 @@ def test_a_sweep_writes_design_results_and_manifest_and_matches_raw_forward(tmp_
     assert list(results["status"]) == list(raw["status"])
 
     manifest = json.loads((out / "manifest.json").read_text())
+    record = json.loads((out / "run.json").read_text())  # this run: counts, execution, times
     assert manifest["state"] == "complete"
     assert manifest["study"]["file_sha256"] == __import__("hashlib").sha256(path.read_bytes()).hexdigest()
     assert manifest["rig"]["sha256_after_overrides"] == rig.content_hash()
-    assert manifest["design_seed"] == 7 and manifest["kind_details"]["design"]["seed"] == 7
-    assert manifest["kind_details"]["counts"]["evaluated"] == 12
-    assert manifest["execution"]["executor"] == "serial"
+    assert manifest["design_seed"] == 7 and record["kind_details"]["design"]["seed"] == 7
+    assert record["kind_details"]["counts"]["evaluated"] == 12
+    assert record["execution"]["executor"] == "serial"
+    assert "started_utc" not in manifest and "host" not in manifest  # the manifest is the same on any machine
     assert outcome.results is not None and len(outcome.results) == 12
 
 
@@ -234,9 +236,10 @@ def test_a_killed_run_resumes_to_exactly_the_planned_evaluations_and_the_uninter
     assert study_status(killed) == {"planned": n, "done": partial, "failed": 0, "remaining": n - partial}
 
     assert cli.main(["run", str(killed), "--quiet", "--executor", "serial"]) == 0
-    manifest = json.loads((tmp_path / "out_killed" / "manifest.json").read_text())
-    assert manifest["kind_details"]["counts"]["reused"] == partial
-    assert manifest["kind_details"]["counts"]["evaluated"] == n - partial
+    assert json.loads((tmp_path / "out_killed" / "manifest.json").read_text())["state"] == "complete"
+    record = json.loads((tmp_path / "out_killed" / "run.json").read_text())
+    assert record["kind_details"]["counts"]["reused"] == partial
+    assert record["kind_details"]["counts"]["evaluated"] == n - partial
     assert stored_rows(store) == n
     with sqlite3.connect(store) as db:
         assert db.execute("SELECT COUNT(DISTINCT key) FROM evaluations").fetchone()[0] == n

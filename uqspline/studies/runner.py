@@ -32,9 +32,9 @@ from uqspline.rig import Rig, load_rig
 from uqspline.studies.parse import load_study
 from uqspline.studies.registry import KINDS, StudyKind
 from uqspline.studies.schema.common import EXECUTORS
-from uqspline.studies.spec import (MANIFEST_FILE, STORE_FILE, ExecutionSpec, Study, StudyError, model_columns)
+from uqspline.studies.spec import (MANIFEST_FILE, RUN_FILE, STORE_FILE, ExecutionSpec, Study, StudyError, model_columns)
 from uqspline.studies.store import FAILED, EvaluationStore, canonical_json, context_hash, evaluation_keys
-from uqspline.studies.guards import check_output_folder, check_scheduler, scheduler_from_environment
+from uqspline.studies.guards import check_output_folder, check_scheduler, project_root, scheduler_from_environment
 from uqspline.util.atomic import atomic_write_json, remove_stale_temporaries
 from uqspline.util.jsonable import jsonable
 
@@ -203,26 +203,40 @@ def _now() -> str:
     return datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
 
 
-def _manifest(study: Study, execution: ExecutionSpec, started_utc: str) -> dict[str, Any]:
+def _project_path(path: Path, root: Path) -> str:
+    """``path`` relative to the project ``root`` when inside it (a manifest reads the same in any clone)."""
+    try:
+        return Path(path).resolve().relative_to(root.resolve()).as_posix()
+    except ValueError:
+        return str(path)
+
+
+def _manifest(study: Study) -> dict[str, Any]:
+    """What the outputs are the outputs of, and nothing about this particular run: the same file for
+    the same study, rig and code, on any machine and in any clone (so it can be committed)."""
+    root = project_root(study.path.parent)
     return {
         "state": "running",
         "study": {"name": study.name, "kind": study.kind, "description": study.description,
-                  "file": str(study.path), "file_sha256": study.file_sha256},
+                  "file": _project_path(study.path, root), "file_sha256": study.file_sha256},
         "uqspline_version": __version__,
         "model_source_sha256": model_source_sha256(),
-        "rig": {"name": study.rig.name, "file": str(study.rig_path),
+        "rig": {"name": study.rig.name, "file": _project_path(study.rig_path, root),
                 "file_content_sha256": load_rig(study.rig_path).content_hash(),
                 "sha256_after_overrides": study.rig.content_hash(), "overrides": dict(study.overrides)},
         "settings": study.settings.to_dict(),
         "design_seed": study.design.seed,
         "design_seed_given": study.design.seed_given,
-        "execution": execution.to_dict(),
         "store": {"file": STORE_FILE, "context_sha256": context_hash(evaluation_context(study))},
-        "python": platform.python_version(),
-        "host": platform.node(),
-        "argv": list(sys.argv),
-        "started_utc": started_utc,
+        "run_record": RUN_FILE,
     }
+
+
+def _run_record(execution: ExecutionSpec, started_utc: str) -> dict[str, Any]:
+    """This run: when, where, how it was executed, its timings and the kind's details (counts of
+    reused and new evaluations, executor start-up, ...); ``run.json``, not committed."""
+    return {"started_utc": started_utc, "python": platform.python_version(), "host": platform.node(),
+            "argv": list(sys.argv), "execution": execution.to_dict()}
 
 
 def prepare_run(path: str | os.PathLike[str], executor: str | None = None, workers: int | None = None,
@@ -263,8 +277,10 @@ def run_study(path: str | os.PathLike[str], executor: str | None = None, workers
     kinds : the registry (default :data:`KINDS`).
 
     Nothing is written when the study is invalid (:class:`StudyError`, exit code 2 on the
-    command line). ``manifest.json`` is written with ``"state": "running"`` before the
-    evaluations and rewritten with ``"complete"`` at the end.
+    command line). ``manifest.json`` (what the outputs are the outputs of: study, rig, code,
+    seeds; the same on any machine) is written with ``"state": "running"`` before the
+    evaluations and rewritten with ``"complete"`` at the end; ``run.json`` records this run
+    (times, host, execution, the kind's counts). The returned manifest holds both.
     """
     started, started_utc = time.perf_counter(), _now()
     kinds = KINDS if kinds is None else kinds
@@ -275,17 +291,19 @@ def run_study(path: str | os.PathLike[str], executor: str | None = None, workers
     out.mkdir(parents=True, exist_ok=True)
     remove_stale_temporaries(out)
     run = StudyRun(study, out, execution, quiet=quiet, report=report)
-    manifest = _manifest(study, execution, started_utc)
+    manifest, record = _manifest(study), _run_record(execution, started_utc)
     atomic_write_json(jsonable(manifest), out / MANIFEST_FILE)
+    atomic_write_json(jsonable(record), out / RUN_FILE)
     details = dict(kinds[study.kind].handler(run) or {})
     results = details.pop("results", None)
     summary = details.pop("summary", None)
-    manifest.update(state="complete", finished_utc=_now(), kind_details=details,
-                    timings={"load_s": load_s, "total_s": time.perf_counter() - started,
-                             **details.get("timings", {})})
+    manifest["state"] = "complete"
+    record.update(finished_utc=_now(), kind_details=details,
+                  timings={"load_s": load_s, "total_s": time.perf_counter() - started, **details.get("timings", {})})
+    atomic_write_json(jsonable(record), out / RUN_FILE)
     atomic_write_json(jsonable(manifest), out / MANIFEST_FILE)
     print(summary or f"{study.name}: {study.kind} done in {time.perf_counter() - started:.1f} s -> {out}")
-    return StudyOutcome(study, out, manifest, results)
+    return StudyOutcome(study, out, {**manifest, **record}, results)
 
 
 def study_status(path: str | os.PathLike[str], *, kinds: Mapping[str, StudyKind] | None = None) -> dict[str, int]:

@@ -26,6 +26,7 @@ __all__ = ["AnalysisSettings", "DesignSpec", "ExecutionSpec", "LABEL_COLUMNS", "
 LABEL_COLUMNS = ("test_point", "series")
 #: Output file names in the study's output folder.
 STORE_FILE, MANIFEST_FILE, DESIGN_FILE = "store.sqlite", "manifest.json", "design.parquet"
+RUN_FILE = "run.json"
 RESULTS_FILE, RESULTS_CSV, SUMMARY_FILE = "results.parquet", "results.csv", "summary_by_test_point.csv"
 
 

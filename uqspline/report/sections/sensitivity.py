@@ -3,7 +3,7 @@
 :func:`summary_markdown` writes, in this order: the heading (rig, settings, seeds), the inputs,
 what the outputs and statuses mean, the refused analyses, Sobol' indices, Morris screening, PAWN
 (with its sampling-noise level), the polynomial chaos surrogates and their comparison with
-SALib, the probabilities, the model runs and the wall time. Each block takes the study's
+SALib, the probabilities and the model runs. Each block takes the study's
 configuration ``cfg`` (name, kind, rig, settings, space, design and the specs of its analyses)
 and the results ``res`` of :mod:`uqspline.studies.kinds.sensitivity`, and returns its lines.
 """
@@ -149,9 +149,9 @@ def _probabilities(probabilities: pd.DataFrame | None) -> list[str]:
     return ["## Probabilities", "", markdown_table(probabilities), ""]
 
 
-def _runs(runs: pd.DataFrame, timings: Mapping[str, float]) -> list[str]:
+def _runs(runs: pd.DataFrame) -> list[str]:
     return ["## Model runs", "", markdown_table(runs), "",
-            f"Wall time {timings.get('total_s', 0):.1f} s (evaluation {timings.get('evaluate_s', 0):.1f} s).", ""]
+            "How many of them this run reused from the store, and its wall times: `run.json`.", ""]
 
 
 def summary_markdown(cfg: Any, res: Mapping[str, Any], *, inputs: pd.DataFrame, seeds: Mapping[str, int],
@@ -164,7 +164,7 @@ def summary_markdown(cfg: Any, res: Mapping[str, Any], *, inputs: pd.DataFrame, 
         ``sobol``, ``morris``, ``pawn``, ``surrogate``).
     res : mapping
         ``refused`` (list of analysis/output/reason), ``sobol``, ``morris``, ``pawn`` (output ->
-        result), ``comparison``, ``probabilities``, ``runs`` (DataFrames or None), ``timings``.
+        result), ``comparison``, ``probabilities``, ``runs`` (DataFrames or None).
     inputs : DataFrame
         The input table (``inputs.csv``).
     seeds : mapping
@@ -175,5 +175,5 @@ def summary_markdown(cfg: Any, res: Mapping[str, Any], *, inputs: pd.DataFrame, 
     out = [*_heading(cfg, seeds), *_inputs(inputs), *_meanings(cfg), *_refused(res["refused"]),
            *_sobol(cfg, res["sobol"]), *_morris(cfg, res["morris"]), *_pawn(cfg, res["pawn"]),
            *_surrogates(records, res["comparison"]), *_probabilities(res["probabilities"]),
-           *_runs(res["runs"], res["timings"])]
+           *_runs(res["runs"])]
     return "\n".join(out)

@@ -11,7 +11,6 @@ the tests file, the speed limit against the tests, the priors and the surrogate'
 from __future__ import annotations
 
 import inspect
-import math
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field, fields, replace
@@ -36,6 +35,7 @@ from uqspline.uq.calibration import (MODEL_PARAMETERS, PARAMETERS, CalibrationDa
                                      rig_constants, run_nuts, run_smc, sampler_agreement, validate_surrogate,
                                      where_divergent, write_posterior)
 from uqspline.util.atomic import atomic_write_dataframe, atomic_write_json
+from uqspline.util.jsonable import jsonable
 
 if TYPE_CHECKING:
     from uqspline.studies.runner import StudyRun
@@ -258,7 +258,7 @@ def run_calibration_study(config: Mapping[str, Any], rig: Rig, out_dir: str | Pa
     ctx.timings["total_s"] = time.perf_counter() - started
     headline = _headline(tables.summary)
     details = {
-        "settings": _jsonable(asdict(ctx.s)),
+        "settings": jsonable(asdict(ctx.s)),
         "priors": {k: {"distribution": p.distribution, **p.params} for k, p in ctx.priors.items()},
         "surrogate": surrogate.to_dict() if surrogate is not None else None,
         "surrogate_check_at_posterior": posterior_check,
@@ -267,7 +267,7 @@ def run_calibration_study(config: Mapping[str, Any], rig: Rig, out_dir: str | Pa
         "headline": headline,
         "outputs": ctx.outputs,
     }
-    atomic_write_json(_jsonable(details), ctx.out / "calibration.json")
+    atomic_write_json(jsonable(details), ctx.out / "calibration.json")
     line = (f"calibration: {len(results)} runs; " +
             "; ".join(f"{k} {v['mean']:.4g} [{v['q05']:.4g}, {v['q95']:.4g}]" for k, v in headline.items()) +
             f"; {ctx.timings['total_s']:.0f} s -> {ctx.out}")
@@ -477,17 +477,3 @@ def _headline(summary: pd.DataFrame) -> dict[str, dict[str, float]]:
     return {r.parameter: {"mean": float(r["mean"]), "q05": float(r.q05), "q95": float(r.q95)} for _, r in main.iterrows()
             if r.parameter in ("mu", "clearance_scale", "sfd_gas_fraction", "sfd_damping_unsupplied_N_s_per_m")}
 
-
-def _jsonable(value):
-    if isinstance(value, Mapping):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, (np.integer,)):
-        return int(value)
-    if isinstance(value, (np.floating, float)):
-        v = float(value)
-        return v if math.isfinite(v) else str(v)
-    if isinstance(value, np.ndarray):
-        return _jsonable(value.tolist())
-    return value

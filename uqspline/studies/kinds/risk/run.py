@@ -8,10 +8,8 @@ with ``runs.parquet`` and the tables beside it.
 from __future__ import annotations
 
 import dataclasses
-import datetime
 import hashlib
 import os
-import platform
 import time
 from collections.abc import Mapping
 from pathlib import Path
@@ -141,10 +139,11 @@ def _sha_file(path: Path | None) -> str | None:
     return hashlib.sha256(path.read_bytes()).hexdigest() if path is not None and path.is_file() else None
 
 
-def _provenance(study: Any, source: InputSource, results: Any, counts: Mapping[str, Any], runner: _Runner,
-                timings: Mapping[str, float]) -> dict[str, Any]:
-    """The provenance rows of the page: versions, hashes, files, seeds, counts and timings."""
-    from uqspline.studies import model_source_sha256
+def _provenance(study: Any, source: InputSource, results: Any, counts: Mapping[str, Any]) -> dict[str, Any]:
+    """The provenance rows of the page: versions, hashes, files, seeds and counts: what the page is
+    the result of, the same for the same study, rig and code on any machine (what this run reused
+    and how long it took are in ``run.json``)."""
+    from uqspline.studies import evaluation_context, model_source_sha256
 
     rig, seed, sens = study.rig, seeds(study), results.sensitivity
     d = study.design
@@ -156,7 +155,7 @@ def _provenance(study: Any, source: InputSource, results: Any, counts: Mapping[s
         "rig file SHA-256": _sha_file(Path(rig.path)) if rig.path else "n/a",
         "study file": shown(study.path, study) if study.path else "n/a",
         "study SHA-256": study.file_sha256 or "n/a",
-        "evaluation store context SHA-256": context_hash(runner.context),
+        "evaluation store context SHA-256": context_hash(evaluation_context(study)),
         "input source": source.kind + (f" ({shown(source.file, study)}, SHA-256 {source.file_sha256})"
                                        if source.file else ""),
         "sensitivity report used for the ranking": f"{sens.file}, SHA-256 {sens.sha256}" if sens else "none",
@@ -164,19 +163,11 @@ def _provenance(study: Any, source: InputSource, results: Any, counts: Mapping[s
         "seeds (envelope, critical speeds, surrogate)": ", ".join(str(seed[k]) for k in
                                                                   ("envelope", "critical", "surrogate")),
         "rows (design points incl. repeats)": counts["rows"],
-        "forward runs made now": counts["evaluated"],
-        "rows reused from the store": counts["reused"],
         "repeated design points (run once)": counts["duplicates"],
         "failed evaluations": counts["failed"],
         "rows per block": ", ".join(f"{k}: {v}" for k, v in counts["by_block"].items()),
         "statuses": ", ".join(f"{k}: {v}" for k, v in counts["by_status"].items()),
-        "executor": runner.executor_info.get("repr", "none started (everything reused)"),
-        "wall time, evaluations (s)": round(timings.get("stage1_s", 0.0) + timings.get("stage2_s", 0.0), 2),
-        "wall time, analysis and figures (s)": round(timings.get("analysis_s", 0.0), 2),
-        "wall time, total before writing (s)": round(timings.get("total_s", 0.0), 2),
-        "python": platform.python_version(),
-        "host": platform.node(),
-        "generated (UTC)": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "this run (runs made and reused, executor, wall times, host)": "run.json beside this page",
     }
 
 
@@ -208,8 +199,8 @@ def _as_study(config: Any, rig: Any, study_path: Any) -> Any:
 
 def _summary_line(study: Any, counts: Mapping[str, Any], timings: Mapping[str, float], p: Any, index: Path) -> str:
     return (f"{study.name}: {counts['rows']} rows, {counts['evaluated']} runs ({counts['reused']} reused), "
-            f"{counts['failed']} failed, {timings['total_s']:.1f} s; P(unstable up to MCOS) at the reference "
-            f"point {p['statement'] if p else 'n/a'} -> {index}")
+            f"{counts['failed']} failed, {timings['total_s']:.1f} s; at the reference point: "
+            f"{p['statement'] if p else 'n/a'} -> {index}")
 
 
 def run_risk_study(config: Any, rig: Any, out_dir: str | os.PathLike, quiet: bool = False, executor: Any = None,
@@ -255,7 +246,7 @@ def run_risk_study(config: Any, rig: Any, out_dir: str | os.PathLike, quiet: boo
     timings["analysis_s"] = time.perf_counter() - t
     timings["total_s"] = time.perf_counter() - started
     counts = _counts(runs, runner)
-    add_provenance(report, _provenance(study, source, results, counts, runner, timings))
+    add_provenance(report, _provenance(study, source, results, counts))
     t = time.perf_counter()
     index = report.write(out)
     for name, frame in extra_files(results).items():

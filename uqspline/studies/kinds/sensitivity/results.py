@@ -13,7 +13,17 @@ import pandas as pd
 from uqspline.studies.kinds.sensitivity.config import StudyConfig, derived_seed
 from uqspline.util.jsonable import jsonable
 
-__all__ = ["StudyResult", "SurrogateOutcome", "json_safe", "seeds", "surrogate_record"]
+__all__ = ["RUN_RECORD_FIELDS", "StudyResult", "SurrogateOutcome", "committed", "json_safe", "seeds",
+           "surrogate_record"]
+
+#: What depends on this run rather than on the study (store state, machine speed): kept in
+#: ``run.json``, left out of the committed tables, ``summary.md`` and ``results.json``.
+RUN_RECORD_FIELDS = ("reused", "evaluated", "evaluate_wall_s", "runs_per_s", "fit_s")
+
+
+def committed(table: pd.DataFrame) -> pd.DataFrame:
+    """``table`` without the columns of :data:`RUN_RECORD_FIELDS`."""
+    return table.drop(columns=[c for c in RUN_RECORD_FIELDS if c in table.columns])
 
 
 @dataclass(frozen=True, eq=False)

@@ -20,7 +20,9 @@ from uqspline.report.sections.sensitivity_figures import (
 )
 from uqspline.studies.kinds.sensitivity.config import StudyConfig
 from uqspline.studies.kinds.sensitivity.results import (
+    RUN_RECORD_FIELDS,
     StudyResult,
+    committed,
     json_safe,
     seeds,
     surrogate_record,
@@ -106,7 +108,7 @@ def _screening_files(w: _Files, res: dict[str, Any]) -> None:
 def _surrogate_tables(w: _Files, outcomes: dict[str, Any]) -> None:
     fitted = [r for r in (surrogate_record(s) for s in outcomes.values()) if "refused" not in r]
     if fitted:
-        w.table(pd.DataFrame(fitted), "surrogate_validation.csv")
+        w.table(committed(pd.DataFrame(fitted)), "surrogate_validation.csv")
     # A candidate with at least as many terms as samples is not fitted (no honest LOO).
     deg_rows = [{"output": k, "degree": p, "loo_error": e if math.isfinite(e) else np.nan,
                  "fitted": math.isfinite(e), "chosen": p == s.pce.degree_}
@@ -146,7 +148,7 @@ def _comparison_files(w: _Files, res: dict[str, Any]) -> None:
 def _run_files(w: _Files, res: dict[str, Any]) -> None:
     if res["probabilities"] is not None:
         w.table(res["probabilities"], "probabilities.csv")
-    w.table(res["runs"], "runs.csv")
+    w.table(committed(res["runs"]), "runs.csv")
     if res["failures"] is not None:
         w.table(res["failures"], "failures.csv")
     if res["refused"]:
@@ -168,19 +170,22 @@ def write_tables(cfg: StudyConfig, out: Path, res: dict[str, Any], figures: bool
 
 def write_summary(cfg: StudyConfig, out: Path, res: dict[str, Any]) -> str:
     """``summary.md`` (:func:`uqspline.report.sections.sensitivity.summary_markdown`); returns its name."""
-    text = summary_markdown(cfg, res, inputs=inputs_table(cfg.space), seeds=seeds(cfg),
-                            records=[surrogate_record(x) for x in res["surrogates"].values()])
+    records = [{f: v for f, v in surrogate_record(x).items() if f not in RUN_RECORD_FIELDS}
+               for x in res["surrogates"].values()]
+    text = summary_markdown(cfg, {**res, "runs": committed(res["runs"])}, inputs=inputs_table(cfg.space),
+                            seeds=seeds(cfg), records=records)
     atomic_write_text(out / "summary.md", text)
     return "summary.md"
 
 
 def write_results_json(result: StudyResult) -> None:
-    """``results.json``: study, kind, rig, settings, seeds, inputs, summary, targets, refusals,
-    surrogates, runs, timings and files."""
+    """``results.json``: study, kind, rig, settings, seeds, inputs, targets, refusals, surrogates,
+    runs and files (this run's counts, timings and summary line are in ``run.json``)."""
     cfg = result.config
     atomic_write_json(json_safe({
         "study": cfg.name, "kind": cfg.kind, "rig": cfg.rig.name, "settings": cfg.settings.to_dict(),
-        "seeds": seeds(cfg), "inputs": cfg.space.to_dict(), "summary": result.summary, "targets_met": result.ok,
-        "refused": result.refused, "surrogates": {k: surrogate_record(s) for k, s in result.surrogates.items()},
-        "runs": result.runs.to_dict(orient="records"), "timings": dict(result.timings), "files": result.files,
+        "seeds": seeds(cfg), "inputs": cfg.space.to_dict(), "targets_met": result.ok, "refused": result.refused,
+        "surrogates": {k: {f: v for f, v in surrogate_record(s).items() if f not in RUN_RECORD_FIELDS}
+                       for k, s in result.surrogates.items()},
+        "runs": committed(result.runs).to_dict(orient="records"), "files": result.files,
     }), result.out_dir / "results.json")
