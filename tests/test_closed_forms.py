@@ -9,7 +9,7 @@ The one-mode ("Jeffcott") rig
 A disk of mass m (node D) hangs on the coupling's lateral spring k = KL from a hub node G that sits
 on a bearing of stiffness kb >> k. The rig format needs a shaft for the nodes: the shaft D–G is a
 placeholder of negligible stiffness and mass (a "jelly" material, E = 1 kPa, ρ = 1e-6 kg/m³, which
-adds ~6e-3 N/m and ~1e-11 kg). What makes it one-mode:
+adds ~6e-3 N/m and ~1e-11 kg; the rig turns the plausibility checks off for it). What makes it one-mode:
 
 * the coupling springs and dampers act on the relative lateral and the relative tilt coordinate
   separately, so the disk's translation and its tilt are uncoupled: the lateral motion of D obeys,
@@ -77,6 +77,7 @@ def one_mode_rig_toml(
 [rig]
 name = "one_mode"
 description = "disk on the lateral spring of a spline coupling to a stiff hub (closed-form checks)"
+plausibility_checks = false  # the placeholder "jelly" shaft is deliberately unlike any material
 
 [model]
 damping_law = "{damping_law}"
@@ -312,6 +313,7 @@ def pinned_shaft_toml(length_m, outer_diameter_m, inner_diameter_m, elements, be
     return f"""
 [rig]
 name = "pinned_shaft"
+plausibility_checks = false  # pinned ends as 1e14-1e15 N/m supports: idealised on purpose
 [model]
 damping_law = "viscous"
 slip_criterion = "none"
@@ -449,6 +451,7 @@ def cantilever_toml(length_m, diameter_m, disk_mass, disk_jd, disk_jp):
     return f"""
 [rig]
 name = "overhung"
+plausibility_checks = false  # a massless shaft: idealised on purpose
 [model]
 damping_law = "viscous"
 slip_criterion = "none"

@@ -229,13 +229,20 @@ def _tmpfs(path: Path, size: str):
         subprocess.run(["umount", "-l", str(path)], capture_output=True)
 
 
-def test_a_read_only_tree_is_one_message_and_status_still_reads_it(tmp_path, capsys):
-    with _tmpfs(tmp_path / "ro", "20m") as root:
+@contextlib.contextmanager
+def _study_that_ran(folder: Path, size: str, n: int, capsys):
+    """A project on its own tmpfs of ``size`` whose sweep of ``n`` samples has run once."""
+    with _tmpfs(folder, size) as root:
         (root / "pyproject.toml").write_text("")
         study = root / "study.toml"
-        study.write_text(sweep(n=3))
+        study.write_text(sweep(n=n))
         assert cli.main(["run", str(study), "--quiet"]) == 0
         capsys.readouterr()
+        yield root, study
+
+
+def test_a_read_only_tree_is_one_message_and_status_still_reads_it(tmp_path, capsys):
+    with _study_that_ran(tmp_path / "ro", "20m", 3, capsys) as (root, study):
         subprocess.run(["mount", "-o", "remount,ro", str(root)], check=True)
         assert cli.main(["status", str(study), "--json"]) == 0
         assert json.loads(capsys.readouterr().out) == {"planned": 3, "done": 3, "failed": 0, "remaining": 0}
@@ -252,12 +259,7 @@ def test_a_read_only_tree_is_one_message_and_status_still_reads_it(tmp_path, cap
 
 
 def test_a_full_disk_is_one_message_and_the_store_stays_intact(tmp_path, capsys):
-    with _tmpfs(tmp_path / "full", "600k") as root:
-        (root / "pyproject.toml").write_text("")
-        study = root / "study.toml"
-        study.write_text(sweep(n=2))
-        assert cli.main(["run", str(study), "--quiet"]) == 0
-        capsys.readouterr()
+    with _study_that_ran(tmp_path / "full", "600k", 2, capsys) as (root, study):
         with contextlib.suppress(OSError), open(root / "filler", "wb") as filler:  # fill what is left
             while True:
                 filler.write(b"\0" * 4096)
@@ -317,3 +319,24 @@ def test_names_from_rig_files_are_escaped_in_markdown_and_html(project, capsys):
 
     assert not re.search(r"(?<!\\)<(script|b )", summary), "a tag from a name reached summary.md unescaped"
     assert r"\<script\>" in summary
+
+
+def test_a_risk_study_too_large_for_the_memory_is_refused(project, capsys):
+    import tomli_w
+
+    study = {
+        "study": {"name": "big_risk", "kind": "risk", "rig": str(RIG), "output": "out"},
+        "settings": {"speed_range_rpm": [2500.0, 5000.0], "operating_speed_rpm": 4500.0},
+        "overrides": {"torque_Nm": 0.4844, "sfd_supply_pressure_Pa": 0.0},
+        "inputs": {"mu": {"distribution": "uniform", "lower": 0.15, "upper": 0.25}},
+        "design": {"method": "sobol", "n": 16, "seed": 3},
+        "risk": {"min_operating_speed_rpm": 4000.0, "target": 0.05,
+                 "maps": {"torque": {"parameter": "torque_Nm", "levels": [0.4844, 5.0], "n": 2**40}}},
+    }
+    path = project / "studies" / "study.toml"
+    path.write_bytes(tomli_w.dumps(study).encode())
+    before = _files(project)
+    assert cli.main(["report", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert "risk: a design of" in err and "GiB" in err, err
+    assert _files(project) == before

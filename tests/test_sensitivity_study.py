@@ -24,6 +24,7 @@ import tomli_w
 from uqspline import cli
 from uqspline.studies import StudyError, load_study
 from uqspline.studies.kinds import sensitivity as ss
+from uqspline.studies.kinds.sensitivity.results import RUN_RECORD_FIELDS, committed
 from uqspline.uq.surrogate import PolynomialChaos
 
 RIG_PATH = Path(__file__).resolve().parents[1] / "data" / "rigs" / "dai2023.toml"
@@ -104,7 +105,10 @@ def test_written_tables_agree_with_returned_results(tiny):
         probe = tiny.config.space.sample(16, seed=3)
         np.testing.assert_array_equal(saved.predict(probe), s.pce.predict(probe))
     pd.testing.assert_frame_equal(pd.read_csv(out / "probabilities.csv"), tiny.probabilities, check_dtype=False)
-    pd.testing.assert_frame_equal(pd.read_csv(out / "runs.csv"), tiny.runs, check_dtype=False)
+    # runs.csv leaves out what depends on this run (reused counts, wall times: run.json)
+    written = pd.read_csv(out / "runs.csv")
+    assert set(tiny.runs.columns) - set(written.columns) <= set(RUN_RECORD_FIELDS)
+    pd.testing.assert_frame_equal(written, committed(tiny.runs), check_dtype=False)
     doc = json.loads((out / "results.json").read_text())
     assert doc["targets_met"] == tiny.ok
     assert doc["surrogates"]["stability_margin"]["relative_rmse"] == tiny.surrogates["stability_margin"].validation.relative_rmse

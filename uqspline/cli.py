@@ -139,6 +139,9 @@ def _status(args) -> int:
     status = study_status(args.study)
     if args.json:
         print(json.dumps(status))
+    elif status["planned"] is None:
+        print(f"done {status['done']} failed {status['failed']} (this kind decides its runs as it goes: no planned "
+              "count)")
     else:
         print(" ".join(f"{k} {v}" for k, v in status.items()))
     return 0
@@ -162,7 +165,8 @@ def build_parser() -> argparse.ArgumentParser:
     # --debug is accepted after the command too (default SUPPRESS: the top-level value stands).
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show the traceback of an error")
-    sub = p.add_subparsers(dest="command", required=True)
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND",
+                           help="analyze, run, status or report (uqspline COMMAND --help for its options)")
     a = sub.add_parser("analyze", parents=[common], help="analyse one rig: first critical speed, threshold speed, γ, status")
     a.add_argument("rig", help="rig TOML file")
     a.add_argument("--set", action="append", metavar="NAME=VALUE",
@@ -186,7 +190,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="write the outputs to DIR instead of the study's [study] output (any folder)")
         r.add_argument("--force", action="store_true",
                        help="write into an output folder that holds other files than this study's outputs")
-        r.add_argument("--quiet", action="store_true", help="no progress bar")
+        r.add_argument("--quiet", action="store_true", help="no progress bar and no stage lines (errors still show)")
         r.set_defaults(func=func)
     s = sub.add_parser("status", parents=[common], help="done / failed / remaining evaluations of a study (writes nothing)")
     s.add_argument("study", help="study TOML file")
@@ -200,8 +204,13 @@ def _error(text: str) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    import logging
+
+    from uqspline.util.log import configure
+
     parser = build_parser()
     args = parser.parse_args(argv)
+    configure(logging.WARNING if getattr(args, "quiet", False) else logging.INFO)
     try:
         return args.func(args)
     except (InputError, FileNotFoundError) as exc:

@@ -110,6 +110,7 @@ KINDS: Mapping[str, StudyKind] = types.MappingProxyType({
                          description="Bayesian calibration (PyMC, ArviZ) against test thresholds"),
     "risk": _kind("risk", "risk", schema=risk_schema.TABLES, needs_samples=True, reports=True,
                   description="probabilistic instability-risk report"),
+    "test_plan": _kind("test_plan", "test_plan", schema=importlib.import_module("uqspline.studies.schema.test_plan").TABLES, reports=True, description="the next physical test, ranked by expected information gain"),
 })
 
 

@@ -15,6 +15,7 @@ import datetime
 import functools
 import hashlib
 import importlib.util
+import logging
 import os
 import platform
 import sys
@@ -32,11 +33,13 @@ from uqspline.rig import Rig, load_rig
 from uqspline.studies.parse import load_study
 from uqspline.studies.registry import KINDS, StudyKind
 from uqspline.studies.schema.common import EXECUTORS
-from uqspline.studies.spec import (MANIFEST_FILE, RUN_FILE, STORE_FILE, ExecutionSpec, Study, StudyError, model_columns)
+from uqspline.studies.spec import (MANIFEST_FILE, RUN_FILE, STORE_FILE, SUMMARY_JSON, ExecutionSpec, Study, StudyError, model_columns)
 from uqspline.studies.store import FAILED, EvaluationStore, canonical_json, context_hash, evaluation_keys
 from uqspline.studies.guards import check_output_folder, check_scheduler, project_root, scheduler_from_environment
 from uqspline.util.atomic import atomic_write_json, remove_stale_temporaries
 from uqspline.util.jsonable import jsonable
+
+log = logging.getLogger(__name__)
 
 __all__ = ["MODEL_MODULES", "StudyEvaluation", "StudyOutcome", "StudyRun", "evaluation_context", "resolve_execution",
            "model_source_sha256", "run_study", "study_model", "study_status"]
@@ -287,6 +290,8 @@ def run_study(path: str | os.PathLike[str], executor: str | None = None, workers
     study, execution = prepare_run(path, executor, workers, scheduler, report=report, output=output, force=force,
                                    kinds=kinds)
     load_s = time.perf_counter() - started
+    log.info("%s: a %s study of rig %s, checked; outputs to %s", study.name, study.kind, study.rig.name,
+             study.output_dir)
     out = study.output_dir
     out.mkdir(parents=True, exist_ok=True)
     remove_stale_temporaries(out)
@@ -301,28 +306,40 @@ def run_study(path: str | os.PathLike[str], executor: str | None = None, workers
     record.update(finished_utc=_now(), kind_details=details,
                   timings={"load_s": load_s, "total_s": time.perf_counter() - started, **details.get("timings", {})})
     atomic_write_json(jsonable(record), out / RUN_FILE)
+    if details.get("headline") is not None:
+        atomic_write_json(jsonable({"study": study.name, "kind": study.kind, "headline": details["headline"]}),
+                          out / SUMMARY_JSON)
     atomic_write_json(jsonable(manifest), out / MANIFEST_FILE)
     print(summary or f"{study.name}: {study.kind} done in {time.perf_counter() - started:.1f} s -> {out}")
     return StudyOutcome(study, out, {**manifest, **record}, results)
 
 
-def study_status(path: str | os.PathLike[str], *, kinds: Mapping[str, StudyKind] | None = None) -> dict[str, int]:
-    """Done / failed / remaining evaluations of a study, from its store and its re-generated
-    (seeded) design. Writes nothing when the study has not run.
+def study_status(path: str | os.PathLike[str], *, kinds: Mapping[str, StudyKind] | None = None) -> dict[str, Any]:
+    """Done / failed / remaining evaluations of a study, from its store (opened read-only: this
+    writes nothing, and works on a read-only tree).
 
     Returns
     -------
     dict
         ``planned`` (distinct evaluations of the design), ``done`` (stored, not failed),
-        ``failed`` (stored as failed) and ``remaining``.
+        ``failed`` (stored as failed) and ``remaining``. A kind that decides its runs as it goes
+        (risk confirmations, calibration samplers, sensitivity designs) has no ``planned``
+        count: ``planned`` and ``remaining`` are None and ``done``/``failed`` count every stored
+        evaluation of the study's context.
     """
     kinds = KINDS if kinds is None else kinds
     study = load_study(path, kinds=kinds)
-    if study.plan is None:
-        raise StudyError(f"{study.path}: kind {study.kind!r} has no planned design to count")
-    samples = study.plan.samples[model_columns(study.plan.samples)]
-    keys = list(dict.fromkeys(evaluation_keys(evaluation_context(study), samples)))
     store_path = study.output_dir / STORE_FILE
+    context = evaluation_context(study)
+    if study.plan is None:
+        done = failed = 0
+        if store_path.is_file():
+            with EvaluationStore(store_path, read_only=True) as store:
+                counts = store.counts(context)
+            done, failed = counts.done, counts.failed
+        return {"planned": None, "done": done, "failed": failed, "remaining": None}
+    samples = study.plan.samples[model_columns(study.plan.samples)]
+    keys = list(dict.fromkeys(evaluation_keys(context, samples)))
     found: dict[str, dict[str, Any]] = {}
     if store_path.is_file():
         with EvaluationStore(store_path, read_only=True) as store:

@@ -27,6 +27,8 @@ LABEL_COLUMNS = ("test_point", "series")
 #: Output file names in the study's output folder.
 STORE_FILE, MANIFEST_FILE, DESIGN_FILE = "store.sqlite", "manifest.json", "design.parquet"
 RUN_FILE = "run.json"
+#: The headline numbers of a study beside its report (what a reader or a script looks for first).
+SUMMARY_JSON = "summary.json"
 RESULTS_FILE, RESULTS_CSV, SUMMARY_FILE = "results.parquet", "results.csv", "summary_by_test_point.csv"
 
 

@@ -10,6 +10,8 @@ the tests file, the speed limit against the tests, the priors and the surrogate'
 """
 from __future__ import annotations
 
+import logging
+
 import inspect
 import time
 from collections.abc import Mapping, Sequence
@@ -42,6 +44,8 @@ if TYPE_CHECKING:
     from uqspline.studies.spec import Study
 
 __all__ = ["CalibrationSettings", "planned_runs", "run", "run_calibration_study", "validate"]
+
+log = logging.getLogger(__name__)
 
 
 # =================================================================================================
@@ -221,7 +225,7 @@ class _Context:
 
     def say(self, text: str) -> None:
         if not self.quiet:
-            print(text, flush=True)
+            log.info(text)
 
 
 def run_calibration_study(config: Mapping[str, Any], rig: Rig, out_dir: str | Path, quiet: bool = False,
@@ -267,7 +271,7 @@ def run_calibration_study(config: Mapping[str, Any], rig: Rig, out_dir: str | Pa
         "headline": headline,
         "outputs": ctx.outputs,
     }
-    atomic_write_json(jsonable(details), ctx.out / "calibration.json")
+    atomic_write_json(jsonable({k: v for k, v in details.items() if k != "timings"}), ctx.out / "calibration.json")
     line = (f"calibration: {len(results)} runs; " +
             "; ".join(f"{k} {v['mean']:.4g} [{v['q05']:.4g}, {v['q95']:.4g}]" for k, v in headline.items()) +
             f"; {ctx.timings['total_s']:.0f} s -> {ctx.out}")
@@ -419,7 +423,9 @@ def _surrogate_check_at_posterior(ctx: _Context, surrogate: ThresholdSurrogate |
 
 def _write_tables(ctx: _Context, t: _Tables, results: Sequence[SamplerResult]) -> None:
     """The CSV tables, the priors and one NetCDF posterior per run."""
-    for name, frame in (("posterior_summary.csv", t.summary), ("diagnostics.csv", t.diagnostics),
+    # Wall times depend on the machine and its load: they are in run.json, not in the tables.
+    diagnostics = t.diagnostics.drop(columns=["wall_s"], errors="ignore")
+    for name, frame in (("posterior_summary.csv", t.summary), ("diagnostics.csv", diagnostics),
                         ("posterior_predictive.csv", t.ppc), ("best_fit_misfit.csv", t.fits),
                         ("sampler_agreement.csv", t.agreement), ("model_comparison.csv", t.comparison),
                         ("divergences.csv", t.divergent), ("identification.csv", t.identified),
@@ -452,7 +458,8 @@ def _write_figures_and_report(ctx: _Context, t: _Tables, results: Sequence[Sampl
         wide = (wide_run.label, _parameter_draws(wide_run), {v: ctx.wide[v].draw(20000, 1) for v in PARAMETERS},
                 ctx.s.wider_prior_factor)
     figs = calibration_figures(posteriors=posteriors, prior=prior, replicates=t.replicates, data=ctx.data, wide=wide,
-                               surrogate_validation=None if surrogate is None else (vtable, surrogate.speed_limit_rpm))
+                               surrogate_validation=None if surrogate is None else (vtable, surrogate.speed_limit_rpm),
+                               traces={r.label: r.idata for r in main_runs})
     for name, (fig, _) in figs.items():
         save_figure(fig, ctx.out / "figures" / name)
         ctx.outputs.append(f"figures/{name}")

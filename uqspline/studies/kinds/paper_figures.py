@@ -17,6 +17,7 @@ that differs by orders of magnitude).
 """
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,8 +28,10 @@ import pandas as pd
 from scipy.optimize import brentq
 
 from uqspline.forward import forward
+from uqspline.util.log import stage
 from uqspline.rig import Rig
 
+log = logging.getLogger(__name__)
 PAPER_CRITICAL_RPM = 3268.0
 TABLE4 = ((0.4844, 3681.0), (1.0, 3519.0), (3.0, None), (5.0, None), (8.0, None))  # (T N·m, threshold r/min or stable)
 
@@ -251,7 +254,7 @@ def run_paper_figures(study: Any, rig: Rig, out_dir: str | Path, quiet: bool = F
     results = []
     for name, ov in chosen.items():
         if not quiet:
-            print(f"paper figures: variant {name} ...", flush=True)
+            stage(log, len(results) + 1, len(chosen), f"model-form variant {name}")
         results.append(run_variant(rig, name, ov))
     statements = pd.DataFrame([s for r in results for s in r.statements])
     out.mkdir(parents=True, exist_ok=True)
@@ -277,9 +280,7 @@ def validate(study: Any) -> None:
 
 def run(run: Any) -> Mapping[str, Any] | None:
     """``kind = "paper_figures"``: :func:`run_paper_figures` on the study's rig."""
-    out = run_paper_figures(run.study, run.study.rig, run.output_dir, run.quiet)
-    if isinstance(out, Mapping):
-        return dict(out)
-    if isinstance(out, pd.DataFrame):  # its statements table
-        return {"returned": {"rows": len(out), "columns": [str(c) for c in out.columns]}}
-    return None
+    statements = run_paper_figures(run.study, run.study.rig, run.output_dir, run.quiet)
+    reproduced = statements.groupby("variant", sort=False)["reproduced"]
+    return {"returned": {"rows": len(statements), "columns": [str(c) for c in statements.columns]},
+            "headline": {"statements_reproduced": {str(v): f"{int(g.sum())}/{len(g)}" for v, g in reproduced}}}

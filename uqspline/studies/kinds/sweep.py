@@ -8,6 +8,7 @@ sweep resumes and a rerun reuses its rows.
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
 import time
 from typing import Any
@@ -21,6 +22,9 @@ from uqspline.studies.spec import (DESIGN_FILE, RESULTS_CSV, RESULTS_FILE, STORE
 from uqspline.studies.store import FAILED
 from uqspline.uq.designs import Design, cross_with_uncertain, space_design
 from uqspline.util.atomic import atomic_write_dataframe
+from uqspline.util.log import stage
+
+log = logging.getLogger(__name__)
 
 __all__ = ["plan", "run", "sweep_design"]
 
@@ -105,6 +109,7 @@ def run_sweep(run: Any) -> dict[str, Any]:
     started = time.perf_counter()
     atomic_write_dataframe(design.samples, out / DESIGN_FILE)
     samples = design.samples[model_columns(design.samples)]
+    stage(log, 1, 2, f"model runs of the design ({len(samples)} rows)")
     evaluated = run.evaluate(samples, description=study.name)
     timings["evaluate_s"] = evaluated.summary.wall_s
     outputs = evaluated.results.rename(columns={c: f"{c}_out" for c in evaluated.results.columns
@@ -112,6 +117,7 @@ def run_sweep(run: Any) -> dict[str, Any]:
     results = pd.concat([design.samples, outputs], axis=1)
     written = [DESIGN_FILE, RESULTS_FILE, RESULTS_CSV, STORE_FILE]
     write_started = time.perf_counter()
+    stage(log, 2, 2, f"writing the results to {out}")
     atomic_write_dataframe(results, out / RESULTS_FILE)
     atomic_write_dataframe(results, out / RESULTS_CSV)
     if "test_point" in results.columns:

@@ -16,6 +16,7 @@ import numpy as np
 from uqspline.forward import ParameterMap
 from uqspline.physics.lubrication import LUBRICATION_INPUTS
 from uqspline.rig import RigError, expand_name
+from uqspline.studies.guards import check_design_size
 from uqspline.studies.schema import SchemaError, join
 from uqspline.studies.schema.risk import TABLES
 from uqspline.uq.inputs import InputSpace
@@ -220,6 +221,18 @@ def validate(study: Any) -> None:
         _check_map(study, table, str(name), spec, reference)
     _check_critical(study, table, reference)
     _check_posterior_variables(study, table)
+    _check_size(study)
+
+
+def _check_size(study: Any) -> None:
+    """Every block of the design (and the largest possible confirmation stage) fits in memory."""
+    cfg = risk_config(study)
+    rows = int(study.design.n) + cfg.envelope_n + cfg.critical_n
+    rows += sum(len(m.levels) * (m.n + m.confirm_n) for m in cfg.maps)
+    try:
+        check_design_size(rows, len(study.inputs.names) + 20, "risk")
+    except ValueError as exc:
+        raise SchemaError("risk", str(exc).partition(": ")[2]) from None
 
 
 # ----------------------------------------------------------------------------------------------

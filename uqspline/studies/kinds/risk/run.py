@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import logging
 import os
 import time
 from collections.abc import Mapping
@@ -27,6 +28,9 @@ from uqspline.studies.kinds.risk.plan import DRAW, LABELS, confirmation_plan, lo
 from uqspline.studies.store import FAILED, EvaluationStore, context_hash, evaluation_keys
 from uqspline.uq.risk.config import InputSource, RiskConfig
 from uqspline.util.atomic import atomic_write_dataframe
+from uqspline.util.log import stage
+
+log = logging.getLogger(__name__)
 
 __all__ = ["RUNS_FILE", "STORE_FILE", "run", "run_risk_study"]
 
@@ -111,13 +115,18 @@ def _evaluate(cfg: RiskConfig, study: Any, source: InputSource, runner: _Runner,
     """Stage 1 (every block), then the confirmations of the levels with no instability."""
     try:
         t = time.perf_counter()
-        runs = runner(plan_risk_design(cfg, study, source), f"{study.name}: stage 1")
+        design = plan_risk_design(cfg, study, source)
+        stage(log, 1, 4, f"model runs of the design ({len(design)} rows: reference point, maps, envelope)")
+        runs = runner(design, f"{study.name}: stage 1")
         timings["stage1_s"] = time.perf_counter() - t
         t = time.perf_counter()
         confirm = confirmation_plan(cfg, study, source, runs)
         if confirm is not None:
+            stage(log, 2, 4, f"confirmation runs of the levels with no instability ({len(confirm)} rows)")
             confirm.index = confirm.index + len(runs)
             runs = pd.concat([runs, runner(confirm, f"{study.name}: confirm")])
+        else:
+            stage(log, 2, 4, "no level needs confirmation runs")
         timings["stage2_s"] = time.perf_counter() - t
     finally:
         runner.close()
@@ -241,6 +250,7 @@ def run_risk_study(config: Any, rig: Any, out_dir: str | os.PathLike, quiet: boo
     runs = _evaluate(cfg, study, source, runner, timings)
     atomic_write_dataframe(runs, out / RUNS_FILE)
     t = time.perf_counter()
+    stage(log, 3, 4, "analysis: probabilities with their bounds, threshold distribution, surrogate, drivers")
     results = analyse(cfg, study, source, runs, timings)
     report = risk_report(results)
     timings["analysis_s"] = time.perf_counter() - t
@@ -248,11 +258,14 @@ def run_risk_study(config: Any, rig: Any, out_dir: str | os.PathLike, quiet: boo
     counts = _counts(runs, runner)
     add_provenance(report, _provenance(study, source, results, counts))
     t = time.perf_counter()
+    stage(log, 4, 4, f"writing the page and its tables to {out}")
     index = report.write(out)
     for name, frame in extra_files(results).items():
         atomic_write_dataframe(frame, out / name)
     timings["write_s"] = time.perf_counter() - t
     numbers = headline(results)
+    if source.file:  # the page and summary.json read the same in any clone
+        numbers["input_source"] = f"posterior {shown(source.file, study)}"
     return {
         "summary": _summary_line(study, counts, timings, numbers.get("p_unstable_mcos_reference"), index),
         "headline": numbers, "counts": counts, "timings": timings, "seeds": seeds(study),

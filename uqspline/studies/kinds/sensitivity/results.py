@@ -93,8 +93,18 @@ class StudyResult:
             "files": self.files, "runs": self.runs.to_dict(orient="records"), "refused": self.refused,
             "seeds": seeds(self.config), "targets_met": self.ok,
             "surrogates": {k: surrogate_record(s) for k, s in self.surrogates.items()},
-            "timings": dict(self.timings), "summary": self.summary,
+            "timings": dict(self.timings), "summary": self.summary, "headline": self.headline(),
         })
+
+    def headline(self) -> dict[str, Any]:
+        """The numbers a reader looks for first: total Sobol' indices with their CI half-widths per
+        output and input, the surrogates' held-out RMSE / sd, the refusals, and whether every
+        target was met."""
+        total = {out: {p: [float(row.ST), float(row.ST_conf)] for p, row in r.indices[out].iterrows()}
+                 for out, r in self.sobol.items() if out in r.indices}
+        rmse = {k: s.validation.relative_rmse for k, s in self.surrogates.items() if s.validation is not None}
+        return {"total_sobol_index_and_ci_half_width": total, "surrogate_relative_rmse": rmse,
+                "refused": len(self.refused), "targets_met": self.ok}
 
 
 def json_safe(value: Any) -> Any:

@@ -7,6 +7,7 @@ the kind's runner for ``uqspline run`` (the resolved ``[execution]``, the manife
 from __future__ import annotations
 
 import functools
+import logging
 import os
 import time
 from pathlib import Path
@@ -36,6 +37,9 @@ from uqspline.studies.runner import StudyRun
 from uqspline.studies.spec import STORE_FILE, Study
 from uqspline.studies.store import EvaluationStore
 from uqspline.util.errors import AnalysisRefused
+from uqspline.util.log import stage
+
+log = logging.getLogger(__name__)
 
 __all__ = ["run", "run_sensitivity_study"]
 
@@ -64,14 +68,23 @@ def _analyse(cfg: StudyConfig, ev: Evaluations, timings: dict[str, float]) -> di
     refused: list[dict[str, str]] = []
     res: dict[str, Any] = {"sobol": {}, "convergence": None, "morris": {}, "pawn": {}, "surrogates": {},
                            "comparison": None, "probabilities": None, "validation": None, "refused": refused}
+    asked = [name for name, on in (("Sobol' indices and their convergence (Saltelli design)", cfg.sobol),
+                                    ("Morris screening", cfg.morris), ("PAWN indices", cfg.pawn),
+                                    ("polynomial chaos surrogates and their validation", cfg.surrogate)) if on]
+    steps = iter(range(1, len(asked) + 2))
     if cfg.sobol:
+        stage(log, next(steps), len(asked) + 1, asked[0])
         res["sobol"], res["convergence"] = _timed(timings, "sobol_s", run_sobol, cfg, ev, refused)
     if cfg.morris:
+        stage(log, next(steps), len(asked) + 1, "Morris screening")
         res["morris"] = _timed(timings, "morris_s", run_morris, cfg, ev, refused)
     if cfg.pawn:
+        stage(log, next(steps), len(asked) + 1, "PAWN indices")
         res["pawn"] = _timed(timings, "pawn_s", run_pawn, cfg, ev, refused)
     if cfg.surrogate:
+        stage(log, next(steps), len(asked) + 1, asked[-1])
         _timed(timings, "surrogate_s", _surrogate_stage, cfg, ev, res, refused)
+    stage(log, next(steps), len(asked) + 1, "writing the tables, figures and summary")
     return res
 
 
