@@ -266,3 +266,131 @@ def test_plotting_never_touches_pyplot():
 def test_axis_label_reads_units_from_names():
     assert plotting.axis_label("threshold_rpm") == "threshold (r/min)"
     assert plotting.axis_label("friction_coefficient") == "friction coefficient"
+
+
+# ---------------------------------------------------------------- verdict, contents, appendix
+def verdict_report() -> Report:
+    report = Report("Instability risk")
+    report.add_contents()
+    report.add_heading("Actions")
+    report.add_heading("Torque", level=3)
+    report.add_paragraph("Body text.")
+    report.set_verdict("Is P below 1e-3?", "No: the target is not met.",
+                       [("P at MCOS", "0.023 (95 % CI 0.01 to 0.04)", 0.023), ("threshold p05", "3500 r/min")],
+                       met=False, action="raise the torque", caveat="rests on the slip criterion")
+    report.start_appendix()
+    report.add_heading("Assumptions")
+    report.add_table(pd.DataFrame({"p": [0.0], "statement": ["P is below 3e-4 with 95 % confidence, a long sentence"]}),
+                     caption="P", csv_only=["statement"])
+    return report
+
+
+def test_verdict_is_shown_first_wherever_it_is_set(tmp_path):
+    report = verdict_report()
+    page = report.html()
+    body = page[page.index("<body>"):]
+    assert body.index('<section class="verdict"') < body.index('<nav class="contents"') < body.index("Body text")
+    assert 'data-value="0.023"' in body and "not-met" in body
+    for text in ("Is P below 1e-3?", "raise the torque", "rests on the slip criterion", "3500 r/min"):
+        assert text in body
+    md = report.markdown()
+    assert md.index("## Verdict") < md.index("## Contents") < md.index("## Actions")
+    parsed = parse(report.write(tmp_path))
+    assert parsed.errors == [] and parsed.stack == []
+
+
+def test_contents_links_every_heading_added_before_or_after_it():
+    report = verdict_report()
+    page = report.html()
+    nav = page[page.index('<nav class="contents"'):page.index("</nav>")]
+    for anchor, text in (("section-1", "Actions"), ("section-2", "Torque"), ("appendix", "Appendix"),
+                         ("section-4", "Assumptions")):
+        assert f'<a href="#{anchor}">{text}</a>' in nav
+        assert f'id="{anchor}"' in page
+    with pytest.raises(ValueError, match="already"):
+        report.add_contents()
+
+
+def test_appendix_starts_once_and_marks_what_follows():
+    report = Report("R")
+    report.add_heading("Main")
+    assert not report.in_appendix
+    report.start_appendix("Appendix: tables")
+    assert report.in_appendix
+    assert '<h2 id="appendix" class="appendix">Appendix: tables</h2>' in report.html()
+    with pytest.raises(ValueError, match="already"):
+        report.start_appendix()
+
+
+def test_tables_scroll_in_their_box_and_sentences_stay_in_the_csv(tmp_path):
+    report = verdict_report()
+    folder = tmp_path / "r"
+    page = parse(report.write(folder))
+    html_text = (folder / "index.html").read_text(encoding="utf-8")
+    assert ".table-scroll { overflow-x: auto;" in html_text
+    assert '<div class="table-scroll">\n<table id="table-1"' in html_text
+    (table,) = page.tables.values()
+    assert [c["data-column"] for c in table["cells"]] == ["p"]
+    assert "long sentence" not in html_text and "long sentence" not in report.markdown()
+    csv = pd.read_csv(folder / table["csv"])
+    assert list(csv.columns) == ["p", "statement"] and "long sentence" in csv["statement"].iloc[0]
+    with pytest.raises(ValueError, match="does not have"):
+        report.add_table(pd.DataFrame({"p": [1.0]}), caption="x", csv_only=["statement"])
+
+
+def test_shown_number_keeps_its_value_and_shows_its_text():
+    from uqspline.report.page import Shown
+
+    report = Report("R")
+    report.add_key_values({"standard error": Shown(0.0, "none (no unstable sample)")})
+    page = report.html()
+    assert 'data-value="0.0">none (no unstable sample)</td>' in page
+    assert ">0<" not in page
+
+
+# ---------------------------------------------------------------- decision maps
+def uneven_map():
+    speeds, torques = [3000.0, 3500.0, 5000.0], [0.5, 1.0, 4.0]
+    df = pd.DataFrame({"speed_rpm": np.repeat(speeds, 3000), "torque_Nm": np.tile(np.repeat(torques, 1000), 3)})
+    i = np.arange(len(df)) % 1000
+    # p = 0 at 3000 r/min, 1e-3 at 3500 r/min and 2e-2 at 5000 r/min, whatever the torque
+    df["unstable"] = ((df["speed_rpm"] == 3500.0) & (i < 1)) | ((df["speed_rpm"] == 5000.0) & (i < 20))
+    return risk.probability_map(df, "speed_rpm", "torque_Nm", "unstable")
+
+
+def test_map_colour_scale_is_logarithmic_and_tells_1e3_from_2e2():
+    from uqspline.report.sections.risk_figures import MAP_FLOOR, figure_probability_map
+
+    fig = figure_probability_map(uneven_map(), "torque_Nm", target=1e-2, mcos=4500.0)
+    mesh = fig.axes[0].collections[0]
+    assert isinstance(mesh.norm, LogNorm) and mesh.norm.vmin == MAP_FLOOR and mesh.norm.vmax == 1.0
+    colours = mesh.to_rgba(mesh.get_array()).reshape(3, 3, 4)  # rows: torque, columns: speed
+    zero, milli, two_cent = colours[0, 0], colours[0, 1], colours[0, 2]
+    assert not np.allclose(milli, two_cent) and not np.allclose(zero, milli)
+    assert np.allclose(zero, mesh.cmap(0.0))  # below the floor: the lowest colour, not blank
+    # a linear scale would give 1e-3 and 0 nearly the same colour: the log scale must not
+    assert np.abs(milli - zero)[:3].max() > 0.1
+
+
+def test_map_cells_follow_uneven_levels_with_target_and_mcos_lines():
+    from uqspline.report.sections.risk_figures import figure_probability_map
+
+    fig = figure_probability_map(uneven_map(), "torque_Nm", target=1e-2, mcos=4500.0)
+    ax = fig.axes[0]
+    coords = ax.collections[0].get_coordinates()
+    np.testing.assert_allclose(coords[0, :, 0], [2750.0, 3250.0, 4250.0, 5750.0])  # halfway between speeds
+    np.testing.assert_allclose(coords[:, 0, 1], [0.25, 0.75, 2.5, 5.5])  # and between torques
+    lines = {line.get_label(): line for line in ax.lines}
+    assert lines["MCOS 4500 r/min"].get_xdata()[0] == 4500.0
+    assert "target P = 0.01" in lines
+    # the target contour: the edge between the 3500 (1e-3) and 5000 r/min (2e-2) columns
+    red = [line for line in ax.lines if line.get_color() == "red" and len(line.get_xdata())]
+    assert red and all(np.allclose(line.get_xdata(), 4250.0) for line in red)
+
+
+def test_speed_plot_draws_the_target():
+    t = np.random.default_rng(0).normal(4000.0, 200.0, 500)
+    table = risk.p_unstable_vs_speed(t, np.zeros(t.size, dtype=bool), np.linspace(3000, 5000, 11))
+    fig = plotting.plot_p_unstable_vs_speed(table, max_operating_speed_rpm=3700.0, log_scale=True, target=1e-3)
+    (target,) = [line for line in fig.axes[0].lines if line.get_label() == "target 0.001"]
+    assert target.get_ydata()[0] == 1e-3

@@ -48,3 +48,31 @@ def test_probe_detects_a_broken_image_and_a_console_error(chromium_driver, tmp_p
     assert images[0]["width"] == 0
     assert any("boom" in entry["message"] for entry in severe)
     assert any("missing.png" in entry["message"] for entry in severe)
+
+
+WIDE_TABLE_STATE = """
+const box = document.querySelector(".table-scroll");
+const first = document.querySelector("body > h1").nextElementSibling;
+const link = document.querySelector('nav.contents a[href="#appendix"]');
+return {first: first.className, boxScrolls: box.scrollWidth > box.clientWidth,
+        pageFits: document.documentElement.scrollWidth <= window.innerWidth,
+        target: link !== null && document.getElementById("appendix") !== null};
+"""
+
+
+def test_verdict_comes_first_and_a_wide_table_scrolls_inside_its_box(chromium_driver, tmp_path):
+    import pandas as pd
+
+    chromium_driver.set_window_size(1000, 800)
+    report = Report("Instability risk")
+    report.add_contents()
+    report.add_heading("Maps")
+    report.add_table(pd.DataFrame({f"column_with_a_long_name_{i}": [1.0 / (i + 1)] for i in range(30)}),
+                     caption="A wide table")
+    report.start_appendix()
+    report.add_paragraph("Assumptions.")
+    report.set_verdict("Is P below the target?", "Yes: the target is met.", [("P", "below 3e-4")], met=True)
+    images, severe = open_page(chromium_driver, report.write(tmp_path / "wide"))
+    state = chromium_driver.execute_script(WIDE_TABLE_STATE)
+    assert state == {"first": "verdict", "boxScrolls": True, "pageFits": True, "target": True}
+    assert severe == []

@@ -14,6 +14,7 @@ import pandas as pd
 import pytest
 import tomli_w
 
+from uqspline.report.sections.risk_verdict import SOBOL_SLACK
 from uqspline.studies import KINDS, StudyError, load_study, run_study
 from uqspline.studies.kinds.risk import RUNS_FILE
 
@@ -81,6 +82,7 @@ class _Page(html.parser.HTMLParser):
     def __init__(self):
         super().__init__()
         self.tables: dict[str, list[dict[str, str]]] = {}
+        self.csv_only: dict[str, list[str]] = {}  # columns of sentences the page leaves to the CSV
         self.key_values: dict[str, str] = {}
         self._csv = None
         self._row = None
@@ -92,6 +94,7 @@ class _Page(html.parser.HTMLParser):
         if tag == "table" and "data-csv" in a:
             self._csv = a["data-csv"]
             self.tables[self._csv] = []
+            self.csv_only[self._csv] = [c for c in a.get("data-csv-only", "").split(", ") if c]
         elif tag == "tr":
             self._row = {}
             self._th = None
@@ -139,8 +142,11 @@ def test_every_number_on_the_page_equals_its_csv_cell(tiny_report):
     for csv_name, rows in page.tables.items():
         table = pd.read_csv(out / csv_name)
         assert len(rows) == len(table), csv_name
+        # only sentence columns may be left to the CSV, and the CSV keeps them
+        assert set(page.csv_only[csv_name]) <= {"statement", "band"} & set(table.columns), csv_name
+        shown = [c for c in table.columns if c not in page.csv_only[csv_name]]
         for i, row in enumerate(rows):
-            assert list(row) == list(table.columns), csv_name
+            assert list(row) == shown, csv_name
             for column, value in row.items():
                 expected = table[column].iloc[i]
                 if value is None or isinstance(expected, (bool, np.bool_)):
@@ -199,6 +205,73 @@ def test_report_page_loads_in_headless_chromium(tiny_report, chromium_driver):
             img.get_attribute("alt")
     severe = [e for e in chromium_driver.get_log("browser") if e.get("level") == "SEVERE"]
     assert severe == []
+
+
+FIRST_BLOCK = """
+const first = document.querySelector("body > h1").nextElementSibling;
+const box = first.getBoundingClientRect();
+return {tag: first.tagName, cls: first.className, top: box.top, screen: window.innerHeight,
+        next: first.nextElementSibling.className,
+        terms: Array.from(first.querySelectorAll("dt")).map(e => e.innerText),
+        p: first.querySelector("dd").dataset.value,
+        action: first.querySelector(".action") !== null, caveat: first.querySelector(".caveat") !== null,
+        scroll: Array.from(document.querySelectorAll("table[data-csv]")).every(
+            t => getComputedStyle(t.parentElement).overflowX === "auto")};
+"""
+
+
+def test_verdict_is_the_first_block_of_the_risk_page_and_every_figure_loads(tiny_report, chromium_driver):
+    out, _ = tiny_report
+    chromium_driver.get_log("browser")
+    chromium_driver.get((out / "index.html").as_uri())
+    first = chromium_driver.execute_script(FIRST_BLOCK)
+    assert first["tag"] == "SECTION" and first["cls"] == "verdict"
+    assert first["top"] < first["screen"]  # on the first screen
+    assert first["next"] == "contents"  # then the table of contents
+    assert len(first["terms"]) == 3 and first["action"] and first["caveat"]
+    # the verdict's first number is the page's headline probability
+    assert first["p"] == _page(out).key_values["P(unstable up to MCOS), reference point: p"]
+    assert first["scroll"]  # every table scrolls inside its box
+    images = chromium_driver.execute_script(
+        "return Array.from(document.images).map(i => [i.complete, i.naturalWidth, i.naturalHeight]);")
+    assert len(images) == len(list(out.glob("figure-*.png"))) >= 12
+    assert all(done and w > 0 and h > 0 for done, w, h in images)
+    assert [e for e in chromium_driver.get_log("browser") if e.get("level") == "SEVERE"] == []
+
+
+def _csv_with(out: Path, columns: set[str]) -> pd.DataFrame:
+    page = _page(out)
+    name = next(n for n, rows in page.tables.items() if rows and columns <= set(pd.read_csv(out / n).columns))
+    return pd.read_csv(out / name)
+
+
+def test_the_page_warns_exactly_where_its_numbers_are_weak(tiny_report):
+    out, _ = tiny_report
+    text = (out / "summary.md").read_text(encoding="utf-8")
+    main = text.split("## Appendix")[0]
+    sobol = _csv_with(out, {"input", "ST", "ST_conf", "S1", "S1_conf"})
+    slack = {c: np.maximum(sobol[f"{c}_conf"], SOBOL_SLACK) for c in ("ST", "S1")}
+    implausible = any(((sobol[c] - slack[c] > 1) | (sobol[c] + slack[c] < 0)).any() for c in ("ST", "S1"))
+    assert ("**Warning:** Implausible Sobol' indices" in main) == implausible
+    validation = _csv_with(out, {"surrogate_in_mc_ci"})
+    assert ("**Warning:** The surrogate lies outside" in main) == (not validation["surrogate_in_mc_ci"].all())
+    # and the verdict, with its answer, comes before any of them
+    assert text.index("## Verdict") < text.index("## Contents") < text.index("**Warning:**" if "**Warning:**" in text
+                                                                              else "## Actions")
+
+
+def test_a_sobol_index_outside_zero_one_beyond_its_interval_is_called_implausible():
+    from types import SimpleNamespace
+
+    from uqspline.report.sections.risk_verdict import _implausible_sobol
+
+    idx = pd.DataFrame({"input": ["torque_Nm", "mu", "beta"], "ST": [1.3, 0.3, 0.01], "ST_conf": [0.1, 0.1, 0.01],
+                        "S1": [0.9, -0.4, -0.02], "S1_conf": [0.2, 0.1, 0.01]})
+    page = SimpleNamespace(results=SimpleNamespace(sobol=idx))
+    # -0.02 is the usual noise of a near-zero index: within the slack, not flagged
+    assert _implausible_sobol(page) == "ST = 1.30 for torque_Nm, S1 = -0.40 for mu"
+    page.results.sobol = idx.assign(ST=0.5, S1=0.2)
+    assert _implausible_sobol(page) == ""
 
 
 # ----------------------------------------------------------------------------------------------

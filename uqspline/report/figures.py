@@ -91,6 +91,7 @@ def plot_p_unstable_vs_speed(
     max_operating_speed_rpm: float | None = None,
     log_scale: bool = False,
     title: str | None = None,
+    target: float | None = None,
 ) -> Figure:
     """P(unstable) against running speed with its confidence band.
 
@@ -101,6 +102,8 @@ def plot_p_unstable_vs_speed(
         Unresolved speeds (above the analysed range) show only their bracket, hatched.
     max_operating_speed_rpm : float, optional
         Draws the MCOS as a vertical line.
+    target : float, optional
+        Draws the target probability as a horizontal line.
     log_scale : bool
         Logarithmic probability axis; zero estimates are then drawn at their one-sided upper
         bound as open triangles ("below this") instead of vanishing.
@@ -138,6 +141,8 @@ def plot_p_unstable_vs_speed(
     if max_operating_speed_rpm is not None:
         ax.axvline(max_operating_speed_rpm, color="tab:red", linestyle="--",
                    label=f"MCOS {max_operating_speed_rpm:g} r/min")
+    if target is not None:
+        ax.axhline(target, color="tab:red", linestyle=":", label=f"target {target:g}")
     return label_axes(fig, ax, "Running speed (r/min)", "P(unstable)", title)
 
 
@@ -160,8 +165,14 @@ def plot_probability_map(
     colorbar_label: str | None = None,
     annotate: bool | None = None,
     title: str | None = None,
+    floor: float | None = None,
+    contour_level: float | None = None,
+    contour_label: str | None = None,
 ) -> Figure:
     """A 2-D map of P(event) per cell (pcolormesh with a colour bar).
+
+    Cells span the real spacing of the levels: their edges lie halfway between neighbouring
+    levels (or are the bins' own edges), so unevenly spaced speeds are drawn to scale.
 
     Parameters
     ----------
@@ -172,6 +183,12 @@ def plot_probability_map(
     log_scale : bool
         Logarithmic colour scale; cells with p = 0 are left blank (white) and, when annotated,
         read "<" and their one-sided upper bound.
+    floor : float, optional
+        With ``log_scale``: the colour scale runs from ``floor`` to 1 and every value below it,
+        0 included, takes the lowest colour (instead of a blank cell).
+    contour_level, contour_label : optional
+        A contour at this value (e.g. a target probability), drawn along the cell edges that
+        separate cells at or above it from cells below it, and its legend entry.
     x_label, y_label, colorbar_label : str, optional
         Default: the factor names with their units (see :func:`axis_label`).
     annotate : bool, optional
@@ -188,13 +205,7 @@ def plot_probability_map(
         full_y = 0.5 * (y_edges[:-1] + y_edges[1:])
         grid = grid.reindex(index=full_y, columns=full_x)
     values = grid.to_numpy(dtype=float)
-    masked = np.ma.masked_invalid(np.where(log_scale & (values <= 0), np.nan, values))
-    if log_scale:
-        positive = values[values > 0]
-        vmin = positive.min() if positive.size else 1e-6
-        norm = LogNorm(vmin=vmin, vmax=max(positive.max() if positive.size else 1.0, vmin * 10))
-    else:
-        norm = Normalize(vmin=0.0, vmax=max(np.nanmax(values), 1e-12))
+    masked, norm = _map_colours(values, log_scale, floor)
     fig = new_figure((6.4, 4.8))
     ax = fig.add_subplot()
     mesh = ax.pcolormesh(x_edges, y_edges, masked, norm=norm, cmap="viridis", shading="flat")
@@ -202,6 +213,8 @@ def plot_probability_map(
     bar.set_label(colorbar_label or ("P(unstable)" if value == "p" else value))
     ax.set_xlabel(x_label or axis_label(pmap.x))
     ax.set_ylabel(y_label or axis_label(pmap.y))
+    if contour_level is not None:
+        _draw_contour(ax, bar, x_edges, y_edges, masked, contour_level, contour_label)
     if annotate is None:
         annotate = values.size <= 120
     if annotate:
@@ -214,12 +227,44 @@ def plot_probability_map(
                     continue
                 # A zero count is a bound, never a bare 0 (as in ProbabilityEstimate.statement).
                 text = f"<{bound[i, j]:.1g}" if v == 0 and value == "p" else f"{v:.2g}"
-                dark_cell = not blank[i, j] and norm(v) < 0.5  # viridis is dark at its low end
+                shown = max(v, floor) if floor is not None and log_scale else v
+                dark_cell = not blank[i, j] and norm(shown) < 0.5  # viridis is dark at its low end
                 ax.text(xc, yc, text, ha="center", va="center", fontsize="x-small",
                         color="white" if dark_cell else "black")
     if title:
         ax.set_title(title)
     return fig
+
+
+def _map_colours(values: np.ndarray, log_scale: bool, floor: float | None):
+    """The values as drawn (masked where blank) and their colour normalisation."""
+    if log_scale and floor is not None:
+        return np.ma.masked_invalid(np.maximum(values, floor)), LogNorm(vmin=floor, vmax=1.0)
+    masked = np.ma.masked_invalid(np.where(log_scale & (values <= 0), np.nan, values))
+    if log_scale:
+        positive = values[values > 0]
+        vmin = positive.min() if positive.size else 1e-6
+        return masked, LogNorm(vmin=vmin, vmax=max(positive.max() if positive.size else 1.0, vmin * 10))
+    return masked, Normalize(vmin=0.0, vmax=max(np.nanmax(values), 1e-12))
+
+
+def _draw_contour(ax, bar, x_edges, y_edges, values, level: float, label: str | None) -> None:
+    """The ``level`` contour as the cell edges between cells at or above it and cells below it
+    (exact for a map of cells, where an interpolated line would invent values between levels),
+    and its mark on the colour bar."""
+    above = np.ma.filled(np.ma.asarray(values, dtype=float), np.nan) >= level
+    known = np.isfinite(np.ma.filled(np.ma.asarray(values, dtype=float), np.nan))
+    segments = []
+    for i in range(above.shape[0]):
+        for j in range(above.shape[1]):
+            if j + 1 < above.shape[1] and known[i, j] and known[i, j + 1] and above[i, j] != above[i, j + 1]:
+                segments.append(([x_edges[j + 1]] * 2, [y_edges[i], y_edges[i + 1]]))
+            if i + 1 < above.shape[0] and known[i, j] and known[i + 1, j] and above[i, j] != above[i + 1, j]:
+                segments.append(([x_edges[j], x_edges[j + 1]], [y_edges[i + 1]] * 2))
+    for xs, ys in segments:
+        ax.plot(xs, ys, color="red", linewidth=2.0, solid_capstyle="projecting")
+    ax.plot([], [], color="red", linewidth=2.0, label=label or f"P = {level:g}")
+    bar.ax.axhline(level, color="red", linewidth=1.5)
 
 
 def plot_threshold_distribution(

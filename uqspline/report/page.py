@@ -1,7 +1,11 @@
 """A tiny self-contained HTML report builder (stdlib ``html`` and ``string.Template`` only).
 
 A :class:`Report` is a list of blocks: headings, paragraphs, tables, figures, key-value lists
-(provenance) and warnings. :meth:`Report.write` writes, each file atomically:
+(provenance) and warnings; a page may also have a verdict (:meth:`Report.set_verdict`, always
+shown first), a table of contents built from its headings (:meth:`Report.add_contents`) and an
+appendix (:meth:`Report.start_appendix`). Tables scroll sideways inside their box, and columns of
+long sentences can be kept in the CSV only (``csv_only``). :meth:`Report.write` writes, each file
+atomically:
 
 * ``index.html``: one file, figures embedded as base64 PNG, a small inline print-friendly CSS,
   no JavaScript. Every number in a table cell carries its full-precision value in a
@@ -38,7 +42,7 @@ from uqspline import __version__
 from uqspline.util.atomic import atomic_write_bytes, atomic_write_dataframe, atomic_write_text
 from uqspline.report.figures import figure_png_bytes
 
-__all__ = ["Report", "md_escape", "readable_number"]
+__all__ = ["Headline", "Report", "Shown", "md_escape", "readable_number"]
 
 _PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
@@ -52,6 +56,19 @@ caption { caption-side: top; text-align: left; font-weight: bold; padding: 0.3re
 th, td { border: 1px solid #888; padding: 0.15rem 0.5rem; }
 thead th { background: #e8e8e8; }
 td.number { text-align: right; }
+.table-scroll { overflow-x: auto; max-width: 100%; margin: 0.5rem 0 1.5rem; }
+.table-scroll table { margin: 0; }
+.verdict { border: 2px solid #333; padding: 0.5rem 1rem; margin: 1rem 0; background: #f7f7f7; }
+.verdict h2 { margin-top: 0.3rem; }
+.verdict .answer { font-size: 1.15rem; font-weight: bold; }
+.verdict .answer.met { color: #1b5e20; }
+.verdict .answer.not-met { color: #b00020; }
+.verdict dl { display: grid; grid-template-columns: max-content auto; gap: 0.2rem 1rem; }
+.verdict dt { font-weight: bold; }
+.verdict dd { margin: 0; }
+nav.contents ol { margin: 0.2rem 0 1rem; }
+nav.contents li.level-3 { margin-left: 1.5rem; list-style: circle; }
+h2.appendix { border-top: 2px solid #888; padding-top: 1rem; margin-top: 3rem; }
 table.key-values th { text-align: left; background: #f3f3f3; }
 figure { margin: 1.5rem 0; }
 figure img { max-width: 100%; height: auto; }
@@ -61,7 +78,8 @@ figcaption { font-style: italic; margin-top: 0.3rem; }
 footer { margin-top: 3rem; font-size: 0.85rem; color: #555; }
 @media print {
   body { max-width: none; margin: 0; font-size: 10pt; }
-  table, figure, .warning { break-inside: avoid; }
+  table, figure, .warning, .verdict { break-inside: avoid; }
+  .table-scroll { overflow: visible; }
   h2, h3 { break-after: avoid; }
   .warning { background: none; }
   a { color: inherit; text-decoration: none; }
@@ -90,6 +108,26 @@ beside this page.</footer>
 )
 
 FloatFormat = str | Callable[[float], str]
+
+
+@dataclass(frozen=True)
+class Shown:
+    """A number shown as text: the cell's ``data-value`` (and the CSV) hold ``value``, the page
+    shows ``text``, e.g. ``Shown(0.0, "0 of 64 samples: see the upper bound")`` rather than a
+    bare 0."""
+
+    value: float
+    text: str
+
+
+@dataclass(frozen=True)
+class Headline:
+    """One headline number of a verdict: its label, the text shown (value with its interval)
+    and, optionally, the number in full precision (the ``data-value`` of the block)."""
+
+    label: str
+    text: str
+    value: float | None = None
 
 
 def readable_number(value: float) -> str:
@@ -144,12 +182,73 @@ def _png_size(png: bytes) -> tuple[int, int]:
 class _Heading:
     text: str
     level: int
+    number: int = 0
+    appendix: bool = False
+
+    @property
+    def anchor(self) -> str:
+        return "appendix" if self.appendix else f"section-{self.number}"
 
     def html(self) -> str:
-        return f"<h{self.level}>{html.escape(self.text)}</h{self.level}>"
+        css = ' class="appendix"' if self.appendix else ""
+        return f'<h{self.level} id="{self.anchor}"{css}>{html.escape(self.text)}</h{self.level}>'
 
     def markdown(self) -> str:
         return f"{'#' * self.level} {md_escape(self.text)}"
+
+
+@dataclass(frozen=True, eq=False)
+class _Contents:
+    """A table of contents of the headings (levels 2 and 3) of the page it is on."""
+
+    headings: Callable[[], list[_Heading]]
+
+    def html(self) -> str:
+        items = [f'<li class="level-{h.level}"><a href="#{h.anchor}">{html.escape(h.text)}</a></li>'
+                 for h in self.headings()]
+        return ('<nav class="contents" aria-label="Contents"><h2 id="contents">Contents</h2>\n<ol>\n'
+                + "\n".join(items) + "\n</ol>\n</nav>")
+
+    def markdown(self) -> str:
+        lines = ["## Contents", ""]
+        lines += [("  " if h.level == 3 else "") + f"- {md_escape(h.text)}" for h in self.headings()]
+        return "\n".join(lines)
+
+
+@dataclass(frozen=True)
+class _Verdict:
+    question: str
+    answer: str
+    met: bool | None
+    headlines: tuple[Headline, ...]
+    action: str
+    caveat: str
+
+    def html(self) -> str:
+        state = {True: " met", False: " not-met", None: ""}[self.met]
+        rows = []
+        for h in self.headlines:
+            attr = f' data-value="{_data_value(h.value)}"' if h.value is not None else ""
+            rows.append(f"<dt>{html.escape(h.label)}</dt><dd{attr}>{html.escape(h.text)}</dd>")
+        parts = [f'<section class="verdict" id="verdict" aria-label="Verdict">\n<h2>Verdict</h2>',
+                 f'<p class="question"><strong>Question:</strong> {html.escape(self.question)}</p>',
+                 f'<p class="answer{state}">{html.escape(self.answer)}</p>',
+                 "<dl>" + "".join(rows) + "</dl>"]
+        if self.action:
+            parts.append(f'<p class="action"><strong>Recommended action:</strong> {html.escape(self.action)}</p>')
+        if self.caveat:
+            parts.append(f'<p class="caveat"><strong>Caveat:</strong> {html.escape(self.caveat)}</p>')
+        return "\n".join(parts) + "\n</section>"
+
+    def markdown(self) -> str:
+        lines = ["## Verdict", "", f"**Question:** {md_escape(self.question)}", "",
+                 f"**{md_escape(self.answer)}**", ""]
+        lines += [f"- **{md_escape(h.label)}:** {md_escape(h.text)}" for h in self.headlines]
+        if self.action:
+            lines += ["", f"**Recommended action:** {md_escape(self.action)}"]
+        if self.caveat:
+            lines += ["", f"**Caveat:** {md_escape(self.caveat)}"]
+        return "\n".join(lines)
 
 
 @dataclass(frozen=True)
@@ -181,18 +280,26 @@ class _Table:
     frame: pd.DataFrame
     caption: str
     float_format: FloatFormat | Mapping[str, FloatFormat] | None
+    csv_only: tuple[str, ...] = ()
 
     @property
     def csv_name(self) -> str:
         return f"table-{self.number}.csv"
 
+    @property
+    def shown(self) -> pd.DataFrame:
+        """The columns the page shows (the CSV holds them all)."""
+        return self.frame.drop(columns=list(self.csv_only))
+
     def rows(self):
-        for row in self.frame.itertuples(index=False, name=None):
+        for row in self.shown.itertuples(index=False, name=None):
             yield [_cell_value(v) for v in row]
 
     def _cell_text(self, column: str, value) -> str:
         if value is None:
             return "–"
+        if isinstance(value, Shown):
+            return value.text
         if not _is_number(value):
             return str(value)
         spec = self.float_format
@@ -201,13 +308,12 @@ class _Table:
         return _format_number(value, spec)
 
     def html(self) -> str:
-        head = "".join(
-            f'<th scope="col">{html.escape(str(c))}</th>' for c in self.frame.columns
-        )
+        columns = self.shown.columns
+        head = "".join(f'<th scope="col">{html.escape(str(c))}</th>' for c in columns)
         body = []
         for row in self.rows():
             cells = []
-            for column, value in zip(self.frame.columns, row):
+            for column, value in zip(columns, row):
                 text = html.escape(self._cell_text(column, value))
                 col = html.escape(str(column), quote=True)
                 if _is_number(value):
@@ -218,11 +324,15 @@ class _Table:
                 else:
                     cells.append(f'<td data-column="{col}">{text}</td>')
             body.append("<tr>" + "".join(cells) + "</tr>")
+        omitted = ", ".join(self.csv_only)
+        only = f' data-csv-only="{html.escape(omitted, quote=True)}"' if omitted else ""
+        note = f" (also {omitted}, in the CSV only)" if omitted else ""
         return (
-            f'<table id="table-{self.number}" data-csv="{self.csv_name}">\n'
+            f'<div class="table-scroll">\n<table id="table-{self.number}" data-csv="{self.csv_name}"{only}>\n'
             f"<caption>Table {self.number}. {html.escape(self.caption)}</caption>\n"
             f"<thead><tr>{head}</tr></thead>\n<tbody>\n" + "\n".join(body) + "\n</tbody>\n"
-            f'</table>\n<p class="source">Data: <a href="{self.csv_name}">{self.csv_name}</a></p>'
+            f'</table>\n</div>\n<p class="source">Data: <a href="{self.csv_name}">{self.csv_name}</a>'
+            f"{html.escape(note)}</p>"
         )
 
     def markdown(self) -> str:
@@ -232,10 +342,10 @@ class _Table:
         lines = [
             f"**Table {self.number}.** {md_escape(self.caption)} ([CSV]({self.csv_name}))",
             "",
-            line(md_escape(c) for c in self.frame.columns),
-            line("---:" if pd.api.types.is_numeric_dtype(t) else "---" for t in self.frame.dtypes),
+            line(md_escape(c) for c in self.shown.columns),
+            line("---:" if pd.api.types.is_numeric_dtype(t) else "---" for t in self.shown.dtypes),
         ]
-        columns = self.frame.columns
+        columns = self.shown.columns
         lines += [
             line(md_escape(self._cell_text(c, v)) for c, v in zip(columns, row))
             for row in self.rows()
@@ -279,23 +389,25 @@ class _KeyValues:
     caption: str
 
     def _text(self, value) -> str:
+        if isinstance(value, Shown):
+            return value.text
         return _format_number(value, "g") if _is_number(value) else str(value)
 
     def html(self) -> str:
         rows = []
         for key, value in self.items:
             value = _cell_value(value)
-            number = _is_number(value)
-            attr = f' class="number" data-value="{_data_value(value)}"' if number else ""
+            number = _is_number(value) or isinstance(value, Shown)
+            raw = value.value if isinstance(value, Shown) else value
+            attr = f' class="number" data-value="{_data_value(raw)}"' if number else ""
             rows.append(
                 f'<tr><th scope="row">{html.escape(str(key))}</th>'
                 f"<td{attr}>{html.escape(self._text(value))}</td></tr>"
             )
         caption = f"<caption>{html.escape(self.caption)}</caption>\n" if self.caption else ""
         return (
-            f'<table class="key-values" id="key-values-{self.number}">\n{caption}<tbody>\n'
-            + "\n".join(rows)
-            + "\n</tbody>\n</table>"
+            f'<div class="table-scroll">\n<table class="key-values" id="key-values-{self.number}">\n'
+            f"{caption}<tbody>\n" + "\n".join(rows) + "\n</tbody>\n</table>\n</div>"
         )
 
     def markdown(self) -> str:
@@ -327,6 +439,7 @@ class Report:
             raise ValueError("title must be a non-empty string")
         self.title = str(title)
         self._blocks: list = []
+        self._verdict: _Verdict | None = None
 
     def _count(self, kind) -> int:
         return 1 + sum(isinstance(b, kind) for b in self._blocks)
@@ -335,7 +448,41 @@ class Report:
         """A section heading; level 2 to 6 (level 1 is the title)."""
         if level not in range(2, 7):
             raise ValueError(f"level must be 2..6 (1 is the report title), got {level}")
-        self._blocks.append(_Heading(str(text), level))
+        self._blocks.append(_Heading(str(text), level, self._count(_Heading)))
+
+    def add_contents(self) -> None:
+        """A table of contents here: a link to every heading of level 2 and 3 of the page,
+        those added later included."""
+        if any(isinstance(b, _Contents) for b in self._blocks):
+            raise ValueError("the page already has a table of contents")
+        self._blocks.append(_Contents(self._headings))
+
+    def _headings(self) -> list[_Heading]:
+        return [b for b in self._blocks if isinstance(b, _Heading) and b.level <= 3]
+
+    def start_appendix(self, title: str = "Appendix") -> None:
+        """Everything added after this is the page's appendix (a marked level-2 heading)."""
+        if self.in_appendix:
+            raise ValueError("the appendix has already started")
+        self._blocks.append(_Heading(str(title), 2, self._count(_Heading), appendix=True))
+
+    @property
+    def in_appendix(self) -> bool:
+        """Whether blocks are now added to the appendix."""
+        return any(isinstance(b, _Heading) and b.appendix for b in self._blocks)
+
+    def set_verdict(self, question: str, answer: str, headlines, *, met: bool | None = None,
+                    action: str = "", caveat: str = "") -> None:
+        """The page's verdict, shown first (right under the title) wherever it is set.
+
+        ``headlines`` are :class:`Headline` objects or ``(label, text)`` / ``(label, text,
+        value)`` tuples: the few numbers the answer rests on, each with its interval. ``met``
+        colours the answer (True: the target is met, False: not, None: neutral).
+        """
+        items = tuple(h if isinstance(h, Headline) else Headline(*h) for h in headlines)
+        if not str(question).strip() or not str(answer).strip():
+            raise ValueError("a verdict needs a question and an answer")
+        self._verdict = _Verdict(str(question), str(answer), met, items, str(action), str(caveat))
 
     def add_paragraph(self, text: str) -> None:
         """A paragraph of plain text (escaped: markup in it is shown, never interpreted)."""
@@ -350,8 +497,12 @@ class Report:
         df: pd.DataFrame,
         caption: str,
         float_format: FloatFormat | Mapping[str, FloatFormat] | None = None,
+        csv_only: tuple[str, ...] | list[str] = (),
     ) -> None:
         """A table, shown with ``float_format`` and written in full precision as CSV.
+
+        ``csv_only`` names columns (long sentences) that the CSV keeps and the page leaves
+        out; the table says so.
 
         ``float_format`` is a format spec (``".3g"``), a callable, a mapping from column name
         to either, or None for :func:`readable_number`. A non-default index becomes leading
@@ -369,7 +520,11 @@ class Report:
         frame = df if isinstance(df.index, pd.RangeIndex) else df.reset_index()
         frame = frame.copy()
         frame.columns = [str(c) for c in frame.columns]
-        self._blocks.append(_Table(self._count(_Table), frame, str(caption), float_format))
+        missing = [c for c in csv_only if c not in frame.columns]
+        if missing:
+            raise ValueError(f"csv_only names columns the table does not have: {missing}")
+        self._blocks.append(_Table(self._count(_Table), frame, str(caption), float_format,
+                                   tuple(str(c) for c in csv_only)))
 
     def add_figure(self, figure, caption: str, alt: str | None = None, dpi: int = 150) -> None:
         """A figure: a matplotlib Figure (rendered now at ``dpi``) or the path of a PNG file.
@@ -396,16 +551,19 @@ class Report:
         pairs = tuple((str(k), v) for k, v in items.items())
         self._blocks.append(_KeyValues(self._count(_KeyValues), pairs, str(caption)))
 
+    def _all_blocks(self) -> list:
+        return ([self._verdict] if self._verdict is not None else []) + self._blocks
+
     def html(self) -> str:
         """The complete page as a string."""
-        body = "\n".join(block.html() for block in self._blocks)
+        body = "\n".join(block.html() for block in self._all_blocks())
         return _PAGE.substitute(
             title=html.escape(self.title), css=_CSS, body=body, version=__version__
         )
 
     def markdown(self) -> str:
         """The Markdown version (figures and tables referenced as files beside it)."""
-        parts = [f"# {md_escape(self.title)}"] + [block.markdown() for block in self._blocks]
+        parts = [f"# {md_escape(self.title)}"] + [block.markdown() for block in self._all_blocks()]
         return "\n\n".join(parts) + "\n"
 
     def write(self, folder: str | os.PathLike) -> Path:

@@ -3,9 +3,10 @@
 Everything here receives computed results — posterior draws as arrays by parameter, the tables
 of :mod:`uqspline.uq.calibration` — and draws or lays them out; nothing is sampled or fitted.
 :func:`calibration_figures` builds the figures of a study (name → (figure, caption)) and
-:func:`add_calibration_section` adds the section, one small function per block: data, priors,
-surrogate, posterior summaries, identification, diagnostics, divergences, evidence, agreement,
-model forms, predictive check, adequacy, figures.
+:func:`add_calibration_section` adds the section, one small function per block: the warnings on
+the sampler diagnostics, what the data identify and which amplitude law the evidence prefers
+(before the long tables), data, priors, surrogate, posterior summaries, identification,
+diagnostics, divergences, evidence, agreement, model forms, predictive check, adequacy, figures.
 """
 from __future__ import annotations
 
@@ -21,8 +22,9 @@ if TYPE_CHECKING:
     from uqspline.report.page import Report
     from uqspline.uq.calibration import CalibrationData, PriorSpec, ThresholdSurrogate
 
-__all__ = ["add_calibration_section", "calibration_figures", "plot_pairs", "plot_posteriors", "plot_predictive",
-           "plot_surrogate_validation"]
+__all__ = ["add_calibration_section", "calibration_figures", "diagnostic_problems", "has_divergence_record",
+           "plot_pair_divergences", "plot_pairs", "plot_posteriors", "plot_predictive", "plot_rank",
+           "plot_surrogate_validation", "plot_trace", "preferred_law_sentence"]
 
 #: Draws by parameter name (chains stacked), e.g. of one posterior.
 Draws = Mapping[str, np.ndarray]
@@ -145,15 +147,60 @@ def plot_surrogate_validation(table: pd.DataFrame, limit_rpm: float) -> Figure:
     return fig
 
 
+#: The parameters ArviZ's trace and rank plots show (the calibrated ones, not the derived ones).
+_TRACED = ("mu", "clearance_scale", "sfd_gas_fraction", "discrepancy_sd_rpm")
+
+
+def plot_trace(idata: Any) -> Figure:
+    """ArviZ's trace plot (density per chain and the draws in order) of the calibrated parameters."""
+    import arviz as az
+
+    names = [v for v in _TRACED if v in idata.posterior]
+    fig = Figure(figsize=(9.0, 2.0 * len(names)), layout="constrained")
+    az.plot_trace(idata, var_names=names, axes=fig.subplots(len(names), 2, squeeze=False), compact=False)
+    return fig
+
+
+def plot_rank(idata: Any) -> Figure:
+    """ArviZ's rank plot: per chain, the histogram of the draws' ranks over all chains; flat bars
+    mean the chains sample the same distribution."""
+    import arviz as az
+
+    names = [v for v in _TRACED if v in idata.posterior]
+    fig = Figure(figsize=(3.2 * len(names), 3.0), layout="constrained")
+    az.plot_rank(idata, var_names=names, ax=fig.subplots(1, len(names), squeeze=False)[0])
+    return fig
+
+
+def has_divergence_record(idata: Any) -> bool:
+    """Whether ``idata`` records which transitions diverged (NUTS does, SMC does not)."""
+    return "sample_stats" in idata.groups() and "diverging" in idata.sample_stats
+
+
+def plot_pair_divergences(idata: Any) -> Figure:
+    """ArviZ's pair plot of the calibrated parameters with the divergent transitions in red: where
+    they crowd is where the sampler could not follow the posterior."""
+    import arviz as az
+
+    names = [v for v in _TRACED if v in idata.posterior]
+    k = len(names)
+    fig = Figure(figsize=(2.4 * (k - 1), 2.4 * (k - 1)), layout="constrained")
+    az.plot_pair(idata, var_names=names, divergences=True, ax=fig.subplots(k - 1, k - 1, squeeze=False),
+                 scatter_kwargs={"alpha": 0.3, "s": 3}, divergences_kwargs={"color": "red", "markersize": 4})
+    return fig
+
+
 def calibration_figures(*, posteriors: Mapping[str, Draws], prior: Draws, replicates: Mapping[str, np.ndarray],
                         data: "CalibrationData", wide: tuple[str, Draws, Draws, float] | None = None,
-                        surrogate_validation: tuple[pd.DataFrame, float] | None = None) -> dict[str, tuple[Figure, str]]:
+                        surrogate_validation: tuple[pd.DataFrame, float] | None = None,
+                        traces: Mapping[str, Any] | None = None) -> dict[str, tuple[Figure, str]]:
     """The figures of a calibration study, file name → (figure, caption).
 
     ``posteriors``: the main runs (label → draws), ``prior``: their prior's draws;
     ``replicates``: label → replicated tests of (at least) those runs; ``wide``: (label,
     posterior draws, prior draws, spread factor) of the run under the wider priors;
-    ``surrogate_validation``: the surrogate's validation table and its speed limit, r/min.
+    ``surrogate_validation``: the surrogate's validation table and its speed limit, r/min;
+    ``traces``: label → ArviZ InferenceData of the runs to show trace and rank plots of.
     """
     figs: dict[str, tuple[Figure, str]] = {}
     if posteriors:
@@ -174,6 +221,15 @@ def calibration_figures(*, posteriors: Mapping[str, Draws], prior: Draws, replic
     if surrogate_validation is not None:
         figs["surrogate_validation.png"] = (plot_surrogate_validation(*surrogate_validation),
                                             "Surrogate against the full model at prior draws x tests.")
+    for label, idata in (traces or {}).items():
+        figs[f"trace_{label}.png"] = (plot_trace(idata), f"ArviZ trace plot, {label}: density per chain (left) and "
+                                      "the draws in order (right); chains that disagree or drift have not converged.")
+        figs[f"rank_{label}.png"] = (plot_rank(idata), f"ArviZ rank plot, {label}: per chain the ranks of its draws "
+                                     "among all chains; bars far from flat (the dashed line) mean poor mixing.")
+        if has_divergence_record(idata):
+            n = int(idata.sample_stats["diverging"].sum())
+            figs[f"pairs_divergences_{label}.png"] = (
+                plot_pair_divergences(idata), f"ArviZ pair plot, {label}, with its {n} divergent transitions in red.")
     return figs
 
 
@@ -194,6 +250,11 @@ def add_calibration_section(report: "Report", *, data: "CalibrationData", priors
     (sampler_agreement), ``comparison`` (model_comparison), ``divergent`` (where_divergent);
     ``figures``: name → (PNG path, caption)."""
     report.add_heading("Calibration against the tests")
+    _add_diagnostic_warnings(report, diagnostics)
+    if not identified.empty:
+        _add_identification_text(report, identified)
+    if comparison is not None and not comparison.empty:
+        report.add_paragraph(preferred_law_sentence(comparison))
     _add_data(report, data)
     _add_priors(report, priors)
     if surrogate is not None:
@@ -202,7 +263,7 @@ def add_calibration_section(report: "Report", *, data: "CalibrationData", priors
             "ess_tail"]
     report.add_table(summary[[c for c in cols if c in summary.columns]], "Posterior summaries (90 % equal-tailed intervals)")
     if not identified.empty:
-        _add_identification(report, identified)
+        report.add_table(identified, "What the data identify: posterior against prior spread, per run")
     _add_diagnostics(report, diagnostics)
     if divergent is not None and not divergent.empty:
         _add_divergences(report, divergent)
@@ -244,8 +305,8 @@ def _add_surrogate(report: "Report", surrogate: "ThresholdSurrogate", posterior_
         + (f"; at posterior draws RMSE {posterior_check.get('rmse_rpm', float('nan')):.1f} r/min." if posterior_check else "."))
 
 
-def _add_identification(report: "Report", ident: pd.DataFrame) -> None:
-    """What the data identify, in words for the first run and as a table."""
+def _add_identification_text(report: "Report", ident: pd.DataFrame) -> None:
+    """What the data identify, in words, for the first run (the table comes later)."""
     main = ident[ident.run == ident.run.iloc[0]]
     words = "; ".join(f"{r.parameter} {r.verdict} (sd ratio {r.posterior_sd_over_prior_sd:.2f})"
                       for r in main.itertuples())
@@ -255,12 +316,55 @@ def _add_identification(report: "Report", ident: pd.DataFrame) -> None:
         text += (" Under the X0 law the clearance does not enter the friction damping (CL has no clearance, and "
                  "CA depends on it only through a ratio in which it cancels): its posterior is its prior.")
     report.add_paragraph(text)
-    report.add_table(ident, "What the data identify: posterior against prior spread, per run")
+
+
+#: Limits of the sampler diagnostics beyond which a run's posterior is flagged (Vehtari et al. 2021).
+MAX_R_HAT = 1.01
+MIN_ESS_BULK = 400
+
+
+def diagnostic_problems(row: Mapping[str, Any]) -> list[str]:
+    """What is wrong with one run's sampler diagnostics (max R-hat, min bulk ESS, divergences)."""
+    problems = []
+    r_hat, ess, div = row.get("max_r_hat"), row.get("min_ess_bulk"), row.get("divergences")
+    if r_hat is not None and np.isfinite(r_hat) and r_hat > MAX_R_HAT:
+        problems.append(f"max R-hat {r_hat:.4f} > {MAX_R_HAT:g}")
+    if ess is not None and np.isfinite(ess) and ess < MIN_ESS_BULK:
+        problems.append(f"min bulk ESS {ess:.4g} < {MIN_ESS_BULK}")
+    if div is not None and np.isfinite(div) and div > 0:
+        problems.append(f"{int(div)} divergent transitions")
+    return problems
+
+
+def _add_diagnostic_warnings(report: "Report", diagnostics: pd.DataFrame) -> None:
+    """A warning per run whose chains have not converged, mix poorly or diverge."""
+    for row in diagnostics.to_dict(orient="records"):
+        problems = diagnostic_problems(row)
+        if problems:
+            report.add_warning(f"Run {row.get('run', '?')}: {'; '.join(problems)}. Its posterior may not be a "
+                               "reliable sample: read its numbers with care, or rerun it longer or re-parametrised.")
+
+
+def preferred_law_sentence(comparison: pd.DataFrame) -> str:
+    """One sentence: which amplitude law the SMC evidence prefers, by how many nats."""
+    column = ("log_marginal_likelihood_preferred" if "log_marginal_likelihood_preferred" in comparison
+              else "log_marginal_likelihood")
+    best = comparison.groupby("amplitude_law")[column].max().dropna().sort_values(ascending=False)
+    if len(best) == 0:
+        return "No model form has an evidence estimate: the page cannot say which amplitude law the data prefer."
+    if len(best) == 1:
+        return (f"Only the {best.index[0]} amplitude law was compared: the evidence cannot prefer one amplitude law "
+                "over another here.")
+    gap = float(best.iloc[0] - best.iloc[1])
+    strength = "strongly" if gap > 3 else "positively" if gap > 1 else "barely"
+    return (f"The evidence {strength} prefers the {best.index[0]} amplitude law: its log marginal likelihood is "
+            f"{gap:.1f} nats above that of the {best.index[1]} law (log Bayes factor; above 1 is positive and above 3 "
+            "strong evidence on Kass and Raftery's scale), from the model-comparison table.")
 
 
 def _add_diagnostics(report: "Report", diagnostics: pd.DataFrame) -> None:
     """Sampler diagnostics, model runs and the evidence per run."""
-    dcols = [c for c in ["run", "wall_s", "draws", "divergences", "max_r_hat", "min_ess_bulk", "min_ess_tail",
+    dcols = [c for c in ["run", "draws", "divergences", "max_r_hat", "min_ess_bulk", "min_ess_tail",
                          "model_runs", "forward_calls", "log_marginal_likelihood", "log_marginal_likelihood_chains",
                          "log_predictive_density"] if c in diagnostics.columns]
     report.add_table(diagnostics[dcols], "Sampler diagnostics, model runs and model-form evidence")

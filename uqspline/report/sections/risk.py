@@ -1,16 +1,18 @@
 """The risk report page: :func:`risk_report` turns :class:`~.risk_results.RiskResults` into a
 :class:`~uqspline.report.page.Report`, one block (a table, a figure, a paragraph) per function.
 
-The page, in order: what a probability means here, the key results (placed at the top once they
-are known), the rig and its assumptions, the operating envelope and the input uncertainty,
-P(unstable) against speed, the threshold speed against MCOS, the maps, P(locked) over torque,
-the design-review checks, what drives the risk, the actions and the method
-(:mod:`.risk_review`), and the provenance (:func:`add_provenance`). Every probability is a Monte
-Carlo estimate with its standard error and Clopper–Pearson bounds; none is printed as a bare 0.
+The page, in order: the verdict (question, answer, three headline numbers with their intervals,
+the recommended action and its caveat; :mod:`.risk_verdict`), the contents, what a probability
+means here, the warnings that apply, the actions, P(unstable) against speed, the threshold speed
+against MCOS, the maps, P(locked) over torque, the design-review checks, what drives the risk and
+the method (:mod:`.risk_review`); then the appendix: the key results, the rig and its
+assumptions, the operating envelope and the input uncertainty, the long tables and the
+provenance (:func:`add_provenance`). Every probability is a Monte Carlo estimate with its
+standard error and Clopper–Pearson bounds; none is printed as a bare 0. Sentences (the
+``statement`` columns) are in the CSV files, not in the page's table cells.
 """
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Mapping
 from typing import Any
@@ -20,17 +22,18 @@ import pandas as pd
 
 from uqspline import __version__
 from uqspline.report.figures import plot_p_unstable_vs_speed, plot_threshold_distribution
-from uqspline.report.page import Report
-from uqspline.report.sections.risk_figures import (figure_locked_vs_torque, figure_map_at_mcos,
+from uqspline.report.page import Report, Shown
+from uqspline.report.sections.risk_figures import (MAP_FLOOR, figure_locked_vs_torque, figure_map_at_mcos,
                                                    figure_probability_map, format_setting, setting_column,
                                                    setting_display)
 from uqspline.report.sections.risk_results import MapResult, RiskPage, RiskResults
 from uqspline.report.sections.risk_review import (add_actions_section, add_method_section, add_ranking_section,
-                                                  add_review_section)
+                                                  add_review_section, add_validation_table)
+from uqspline.report.sections.risk_verdict import LONG_TEXT, add_warnings, set_verdict
 from uqspline.uq.inputs import InputSpace
 from uqspline.uq.risk.config import InputSource
 
-__all__ = ["CURVE_FILE", "add_provenance", "input_table", "risk_report"]
+__all__ = ["CURVE_FILE", "LONG_TEXT", "add_provenance", "input_table", "risk_report"]
 
 #: The full P-against-speed curve, written beside the page.
 CURVE_FILE = "p_unstable_vs_speed.csv"
@@ -73,7 +76,7 @@ def _add_rig(page: RiskPage) -> None:
     }, caption="Rig")
     assumptions = rig.data.get("assumptions", {})
     if assumptions:
-        report.add_table(pd.DataFrame({"item": list(assumptions), "assumption and its reason":
+        page.add_table(pd.DataFrame({"item": list(assumptions), "assumption and its reason":
                                        [str(v) for v in assumptions.values()]}),
                          caption="Every number of the rig file that the paper does not state, with its reason "
                                  "(the rig file's [assumptions] table)")
@@ -115,7 +118,7 @@ def input_table(space: InputSpace, source: InputSource) -> pd.DataFrame:
 
 def _add_posterior_diagnostics(page: RiskPage) -> None:
     source, report = page.results.source, page.report
-    report.add_table(source.summary, caption=f"Calibration posterior diagnostics (ArviZ summary of "
+    page.add_table(source.summary, caption=f"Calibration posterior diagnostics (ArviZ summary of "
                      f"{source.file.name}: R-hat, bulk and tail effective sample sizes)")
     bad = source.summary[source.summary["r_hat"] > 1.01] if "r_hat" in source.summary else source.summary[:0]
     divergences = source.divergences if source.divergences is not None else "not recorded"
@@ -129,10 +132,10 @@ def _add_posterior_diagnostics(page: RiskPage) -> None:
 def _add_envelope_and_inputs(page: RiskPage) -> None:
     r, report = page.results, page.report
     report.add_heading("Operating envelope and input uncertainty")
-    report.add_table(_envelope_table(page), caption="Operating envelope: speeds, and the operating settings with "
+    page.add_table(_envelope_table(page), caption="Operating envelope: speeds, and the operating settings with "
                                                     "their ranges and the reference operating point")
     report.add_paragraph(r.source.note)
-    report.add_table(input_table(r.space, r.source), caption="Uncertain inputs (SI units; lubrication inputs "
+    page.add_table(input_table(r.space, r.source), caption="Uncertain inputs (SI units; lubrication inputs "
                      "are turned into μ by the oil-flow curve of uqspline.physics.lubrication)")
     if r.source.kind == "posterior":
         _add_posterior_diagnostics(page)
@@ -148,31 +151,39 @@ def _reference_text(page: RiskPage) -> str:
 def _add_reference_estimate(page: RiskPage) -> None:
     r, est = page.results, page.results.estimate
     label = "P(unstable up to MCOS), reference point"
-    page.key_results.update({label: est["statement"], f"{label}: p": est["p"], f"{label}: standard error": est["se"],
-                             f"{label}: upper one-sided bound": est["upper_one_sided"]})
+    zero = est["k"] == 0
+    page.key_results.update({
+        label: est["statement"],
+        f"{label}: p": Shown(est["p"], f"0 of {est['n']} samples: read the upper bound") if zero else est["p"],
+        f"{label}: standard error": Shown(est["se"], "none (no unstable sample): read the upper bound")
+        if zero else est["se"],
+        f"{label}: upper one-sided bound": est["upper_one_sided"]})
+    se = "" if est["k"] == 0 else f"; Monte Carlo standard error {est['se']:.2g}"
     page.report.add_paragraph(f"At the reference operating point ({_reference_text(page)}), {len(r.reference)} input "
-                              f"samples. {est['statement']}; Monte Carlo standard error {est['se']:.2g}.")
+                              f"samples. {est['statement']}{se}.")
 
 
 def _add_speed_figures(page: RiskPage) -> None:
     r = page.results
-    page.report.add_figure(plot_p_unstable_vs_speed(r.curve, max_operating_speed_rpm=page.mcos),
+    target = r.config.target
+    page.report.add_figure(plot_p_unstable_vs_speed(r.curve, max_operating_speed_rpm=page.mcos, target=target),
                            caption="P(unstable) against running speed at the reference point "
                                    f"({_reference_text(page)}); band: {page.level_txt} Clopper–Pearson interval of "
                                    f"the Monte Carlo estimate (sampling error of {len(r.reference)} samples under the "
-                                   f"{r.source.kind}).")
-    page.report.add_figure(plot_p_unstable_vs_speed(r.curve, max_operating_speed_rpm=page.mcos, log_scale=True),
+                                   f"{r.source.kind}); dotted: the target {target:g}.")
+    page.report.add_figure(plot_p_unstable_vs_speed(r.curve, max_operating_speed_rpm=page.mcos, log_scale=True,
+                                                    target=target),
                            caption="The same on a logarithmic scale; open triangles: speeds with no unstable sample, "
-                                   "drawn at their one-sided upper bound.")
+                                   f"drawn at their one-sided upper bound; dotted: the target {target:g}.")
 
 
 def _add_speed_table(page: RiskPage) -> None:
     cfg, curve = page.results.config, page.results.curve
     every = curve["speed_rpm"].isin(list(cfg.map_speeds_rpm) + [page.mcos, cfg.min_operating_speed_rpm]) | np.isclose(
         np.mod(curve["speed_rpm"], 500.0), 0.0)
-    page.report.add_table(
-        curve[every].drop(columns=["resolved"]).reset_index(drop=True),
-        caption=f"P(unstable) at running speeds of the maps, every 500 r/min and at MCOS, reference point "
+    shown = curve[every].drop(columns=["resolved"]).reset_index(drop=True)
+    page.add_table(
+        shown, caption=f"P(unstable) at running speeds of the maps, every 500 r/min and at MCOS, reference point "
                 f"(p = k/n, se = binomial standard error, lower/upper = {page.level_txt} Clopper–Pearson); the full "
                 f"curve of the figure, every {cfg.speeds_rpm[1] - cfg.speeds_rpm[0]:g} r/min, is in {CURVE_FILE}")
 
@@ -183,7 +194,8 @@ def _add_envelope_curve(page: RiskPage) -> None:
         return
     page.key_results["P(unstable up to MCOS), operating settings uniform over the envelope"] = \
         r.envelope_estimate["statement"]
-    page.report.add_figure(plot_p_unstable_vs_speed(r.envelope_curve, max_operating_speed_rpm=page.mcos),
+    page.report.add_figure(plot_p_unstable_vs_speed(r.envelope_curve, max_operating_speed_rpm=page.mcos,
+                                                    target=r.config.target),
                            caption="P(unstable) against running speed with the operating settings drawn uniformly "
                                    f"over the envelope ({', '.join(r.config.envelope)}), {r.n_envelope} samples: the "
                                    "risk of a random operating condition rather than of the worst one.")
@@ -191,7 +203,7 @@ def _add_envelope_curve(page: RiskPage) -> None:
 
 def _add_speed_section(page: RiskPage) -> None:
     page.report.add_heading("P(unstable) against running speed")
-    for add in (_add_reference_estimate, _add_speed_figures, _add_speed_table, _add_envelope_curve):
+    for add in (_add_reference_estimate, _add_speed_figures, _add_envelope_curve):
         add(page)
 
 
@@ -202,7 +214,7 @@ def _quantile(q: pd.DataFrame, level: float) -> float:
 
 def _add_threshold_quantiles(page: RiskPage) -> None:
     q = page.results.quantiles
-    page.report.add_table(q, caption=f"Quantiles of the threshold speed (r/min) with distribution-free "
+    page.add_table(q, caption=f"Quantiles of the threshold speed (r/min) with distribution-free "
                           f"{page.level_txt} order-statistic intervals, and the separation margin (threshold − "
                           "MCOS)/MCOS; not identified = in the censored part above the analysed range")
     page.key_results["threshold speed median (r/min)"] = _quantile(q, 0.5)
@@ -215,7 +227,7 @@ def _add_threshold_margin(page: RiskPage) -> None:
         "percentile": cfg.margin_percentile, "margin": dist.margin_lower, "lower": dist.margin_lower_ci[0],
         "upper": dist.margin_lower_ci[1], "p_threshold_below_mcos": dist.p_below_mcos.p,
         "p_threshold_below_mcos_upper_one_sided": dist.p_below_mcos.upper_one_sided}])
-    page.report.add_table(margin_table, caption=f"Separation margin of the threshold speed from MCOS: its "
+    page.add_table(margin_table, caption=f"Separation margin of the threshold speed from MCOS: its "
                           f"{cfg.margin_percentile:g}th percentile ('{100 - cfg.margin_percentile:g} % of samples "
                           "have at least this margin', a fraction; negative = below MCOS) and P(threshold < MCOS)")
 
@@ -239,12 +251,14 @@ def _add_threshold_section(page: RiskPage) -> None:
 def _add_map_figure(page: RiskPage, m: MapResult) -> None:
     label = setting_display(m.spec.parameter)[0]
     fixed_txt = page.fixed_text(m.spec.fixed) or "nothing else fixed"
-    page.report.add_figure(figure_probability_map(m.pmap, m.spec.parameter),
-                           caption=f"P(unstable) over running speed × {label} ({fixed_txt}); {m.spec.n} input "
-                                   "samples per level (common to all levels), more at confirmed levels; cells with "
-                                   "no unstable sample read '<' and their one-sided upper bound. Cells are drawn "
-                                   "equally wide whatever the spacing of the levels; every cell is in "
-                                   f"map_{m.spec.name}.csv.")
+    target = page.results.config.target
+    page.report.add_figure(figure_probability_map(m.pmap, m.spec.parameter, target=target, mcos=page.mcos),
+                           caption=f"P(unstable) over running speed × {label} ({fixed_txt}) on a logarithmic colour "
+                                   f"scale (below {MAP_FLOOR:g}: the lowest colour); red: the target {target:g} "
+                                   "(the edges between cells above and below it, and its mark on the colour bar); "
+                                   "dashed: MCOS. Cells are drawn to the true spacing of the speeds and levels; "
+                                   f"{m.spec.n} input samples per level (common to all levels), more at confirmed levels; cells with no unstable sample "
+                                   f"read '<' and their one-sided upper bound; every cell is in map_{m.spec.name}.csv.")
 
 
 def _add_map_at_mcos(page: RiskPage, m: MapResult) -> None:
@@ -261,7 +275,7 @@ def _add_map_table(page: RiskPage, m: MapResult) -> None:
     label, _, unit = setting_display(m.spec.parameter)
     fixed_txt = page.fixed_text(m.spec.fixed) or "nothing else fixed"
     shown = m.table.drop(columns=["level_SI"]).rename(columns={"setting": setting_column(m.spec.parameter)})
-    page.report.add_table(shown, caption=f"P(unstable up to MCOS) per level of {label} ({unit or 'SI'}), "
+    page.add_table(shown, caption=f"P(unstable up to MCOS) per level of {label} ({unit or 'SI'}), "
                           f"{fixed_txt}: Monte Carlo counts, estimate, standard error, {page.level_txt} "
                           "Clopper–Pearson interval and one-sided upper bound; stage2 = the level got the "
                           "confirmation samples; p_locked = fraction of samples with every coupling stuck; "
@@ -287,7 +301,7 @@ def _add_locked_section(page: RiskPage) -> None:
     report.add_figure(figure_locked_vs_torque(lt, page.results.config.confidence),
                       caption=f"P(locked) against torque ({fixed_txt}) with its {page.level_txt} interval, and the "
                               "5 %, 50 % and 95 % points of γ (right axis; dotted: γ = 1).")
-    report.add_table(lt, caption="P(locked) per torque level with its Monte Carlo interval, and γ's percentiles")
+    page.add_table(lt, caption="P(locked) per torque level with its Monte Carlo interval, and γ's percentiles")
     for _, row in lt.iterrows():
         page.key_results[f"P(locked) at {row['torque_Nm']:g} N·m"] = row["statement"]
 
@@ -295,24 +309,31 @@ def _add_locked_section(page: RiskPage) -> None:
 # ----------------------------------------------------------------------------------------------
 # The page
 # ----------------------------------------------------------------------------------------------
-def _insert_summary(report: Report, position: int, items: Mapping[str, Any]) -> None:
-    """The key results, at the top of the page (built last, when the numbers are known)."""
-    block = Report("summary")
-    block.add_heading("Summary")
-    block.add_key_values(dict(items), caption="Key results (Monte Carlo unless marked)")
-    heading, values = block._blocks
-    values = dataclasses.replace(values, number=0)
-    report._blocks[position:position] = [heading, values]
+def _add_key_results(page: RiskPage) -> None:
+    """Every key result of the page, in the appendix (the verdict shows the headline ones)."""
+    page.report.add_heading("Key results")
+    page.report.add_key_values(dict(page.key_results), caption="Key results (Monte Carlo unless marked)")
+
+
+def _add_appendix(page: RiskPage) -> None:
+    page.report.start_appendix("Appendix: key results, assumptions, inputs and long tables")
+    _add_key_results(page)
+    _add_rig(page)
+    _add_envelope_and_inputs(page)
+    page.report.add_heading("P(unstable) against running speed: the table")
+    _add_speed_table(page)
+    add_validation_table(page)
 
 
 def risk_report(results: RiskResults) -> Report:
-    """The risk page of ``results`` (without its provenance: :func:`add_provenance`)."""
+    """The risk page of ``results`` (without its provenance: :func:`add_provenance`, which adds it
+    to the appendix)."""
     page = RiskPage(Report(f"Instability risk: {results.name}"), results)
+    page.report.add_contents()
     _add_introduction(page)
-    summary_at = len(page.report._blocks)  # the summary goes here once the numbers are known
     _add_failures(page)
-    _add_rig(page)
-    _add_envelope_and_inputs(page)
+    add_warnings(page)
+    add_actions_section(page)
     _add_speed_section(page)
     _add_threshold_section(page)
     for m in results.maps:
@@ -321,9 +342,9 @@ def risk_report(results: RiskResults) -> Report:
         _add_locked_section(page)
     add_review_section(page)
     add_ranking_section(page)
-    add_actions_section(page)
     add_method_section(page)
-    _insert_summary(page.report, summary_at, page.key_results)
+    set_verdict(page)
+    _add_appendix(page)
     return page.report
 
 

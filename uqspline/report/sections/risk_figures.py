@@ -11,16 +11,16 @@ from collections.abc import Sequence
 
 import numpy as np
 import pandas as pd
+from matplotlib import patheffects
 from matplotlib.figure import Figure
 from matplotlib.ticker import FormatStrFormatter
 
 from uqspline.physics.lubrication import OIL_FLOW
 from uqspline.report.figures import axis_label, label_axes, new_figure, plot_probability_map
-from uqspline.uq.risk import ProbabilityMap
 
 __all__ = [
-    "figure_histogram", "figure_locked_vs_torque", "figure_map_at_mcos", "figure_probability_map", "format_setting",
-    "setting_axis", "setting_column", "setting_display",
+    "MAP_FLOOR", "figure_histogram", "figure_locked_vs_torque", "figure_map_at_mcos", "figure_probability_map",
+    "format_setting", "setting_axis", "setting_column", "setting_display",
 ]
 
 # How a setting is shown on a page: label, factor from SI, unit. Others use figures.axis_label.
@@ -100,20 +100,31 @@ def figure_histogram(values, *, xlabel: str, limits: Sequence[tuple[float, str]]
     return label_axes(fig, ax, xlabel, "Samples per bin", title)
 
 
-def figure_probability_map(pmap, parameter: str) -> Figure:
-    """:func:`uqspline.report.figures.plot_probability_map` on equally spaced cells: the speeds and
-    levels of a map are rarely evenly spaced, and cells drawn to scale hide the narrow ones."""
-    table = pmap.table.copy()
-    speeds = np.sort(table[pmap.x].unique())
-    levels = np.sort(table[pmap.y].unique())
-    table[pmap.x] = np.searchsorted(speeds, table[pmap.x]).astype(float)
-    table[pmap.y] = np.searchsorted(levels, table[pmap.y]).astype(float)
-    indexed = ProbabilityMap(pmap.x, pmap.y, table, pmap.confidence)
-    fig = plot_probability_map(indexed, x_label="Running speed (r/min)", y_label=setting_axis(parameter),
-                               colorbar_label="P(unstable)")
+#: Probabilities below this share the lowest colour of a map (a target lives around 1e-3).
+MAP_FLOOR = 1e-4
+
+
+def figure_probability_map(pmap, parameter: str, *, target: float | None = None,
+                           mcos: float | None = None) -> Figure:
+    """:func:`uqspline.report.figures.plot_probability_map` on a logarithmic colour scale from
+    :data:`MAP_FLOOR` (values below it, zero included, take the lowest colour) to 1, the cells
+    drawn to the true spacing of the speeds and levels, with the ``target`` contour and the MCOS
+    as a vertical line."""
+    fig = plot_probability_map(pmap, x_label="Running speed (r/min)", y_label=setting_axis(parameter),
+                               colorbar_label=f"P(unstable) (log scale; below {MAP_FLOOR:g}: lowest colour)",
+                               log_scale=True, floor=MAP_FLOOR, contour_level=target,
+                               contour_label=f"target P = {target:g}" if target is not None else None)
     ax = fig.axes[0]
-    ax.set_xticks(np.arange(speeds.size), [f"{v:g}" for v in speeds], rotation=45, ha="right")
-    ax.set_yticks(np.arange(levels.size), [f"{v:g}" for v in levels])
+    speeds = np.sort(pmap.table[pmap.x].unique())
+    levels = np.sort(pmap.table[pmap.y].unique())
+    ax.set_xticks(speeds, [f"{v:g}" for v in speeds], rotation=45, ha="right")
+    ax.set_yticks(levels, [f"{v:g}" for v in levels])
+    if mcos is not None:
+        # White with a black edge: visible on every colour of the map and in the legend.
+        ax.axvline(mcos, color="white", linestyle="--", linewidth=1.5, label=f"MCOS {mcos:g} r/min",
+                   path_effects=[patheffects.withStroke(linewidth=3, foreground="black")])
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="lower left", bbox_to_anchor=(0.0, 1.0), ncols=2, fontsize="x-small", frameon=False)
     return fig
 
 

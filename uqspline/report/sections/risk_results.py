@@ -14,14 +14,34 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from uqspline.report.page import Report
+from uqspline.report.page import Report, readable_number
 from uqspline.report.sections.risk_figures import format_setting
 from uqspline.rig import Rig
 from uqspline.uq.inputs import InputSpace
 from uqspline.uq.risk import ComplianceCheck, ProbabilityMap, ThresholdDistribution
 from uqspline.uq.risk.config import InputSource, MapSpec, RiskConfig
 
-__all__ = ["ActionResult", "CriticalResult", "MapResult", "RiskPage", "RiskResults", "SensitivityResult"]
+__all__ = ["ActionResult", "CriticalResult", "LONG_TEXT", "MapResult", "RiskPage", "RiskResults", "SensitivityResult",
+           "long_text"]
+
+#: Columns of sentences: the CSV files keep them, the page's tables leave them out (the action's
+#: band is also stated in the paragraph above its table).
+LONG_TEXT = ("statement", "band")
+
+
+def long_text(frame: pd.DataFrame) -> tuple[str, ...]:
+    """The columns of ``frame`` that hold sentences (for ``Report.add_table(csv_only=...)``)."""
+    return tuple(c for c in LONG_TEXT if c in frame.columns)
+
+
+def _zero_as(text: str):
+    return lambda v: text if v == 0 else readable_number(v)
+
+
+# A binomial estimate of 0 means no event in n samples, whose standard error is 0 too: the row's
+# one-sided upper bound is the number to read (the CSV keeps the 0).
+_ZERO_TEXT = {"p": _zero_as("0 (k = 0)"), "se": _zero_as("n/a"), "mc_p": _zero_as("0 (k = 0)"),
+              "mc_se": _zero_as("n/a")}
 
 
 @dataclass(frozen=True, eq=False)
@@ -137,6 +157,13 @@ class RiskPage:
     @property
     def mcos(self) -> float:
         return self.results.config.max_continuous_speed_rpm
+
+    def add_table(self, frame: pd.DataFrame, caption: str, float_format: Mapping[str, Any] | None = None) -> None:
+        """A table of the page: its sentence columns (:data:`LONG_TEXT`) in the CSV only, and a
+        zero standard error or estimate (no or every sample unstable) never shown as a bare 0."""
+        formats = {c: f for c, f in _ZERO_TEXT.items() if c in frame.columns}
+        self.report.add_table(frame, caption, float_format={**formats, **(float_format or {})},
+                              csv_only=long_text(frame))
 
     def fixed_text(self, fixed: Mapping[str, float]) -> str:
         """The other settings of a map as the page writes them."""

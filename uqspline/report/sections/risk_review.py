@@ -12,7 +12,8 @@ from uqspline.report.figures import plot_sobol_total
 from uqspline.report.sections.risk_figures import figure_histogram, setting_display
 from uqspline.report.sections.risk_results import ActionResult, CriticalResult, RiskPage
 
-__all__ = ["add_actions_section", "add_method_section", "add_ranking_section", "add_review_section"]
+__all__ = ["add_actions_section", "add_method_section", "add_ranking_section", "add_review_section",
+           "add_validation_table"]
 
 
 # ----------------------------------------------------------------------------------------------
@@ -49,10 +50,10 @@ def _add_separation_figure(page: RiskPage, crit: CriticalResult) -> None:
 
 
 def _add_separation_tables(page: RiskPage, crit: CriticalResult) -> None:
-    page.report.add_table(crit.quantiles, caption="First critical speed (r/min), its separation margin and the "
+    page.add_table(crit.quantiles, caption="First critical speed (r/min), its separation margin and the "
                           "required margin (fractions) and AF: 5 %, 50 % and 95 % points over the structural samples")
-    page.report.add_table(pd.DataFrame([{"check": "separation margin", **crit.violation}]),
-                          caption="Separation-margin rule: P(violated) with its Monte Carlo interval")
+    violation = pd.DataFrame([{"check": "separation margin", **crit.violation}])
+    page.add_table(violation, caption="Separation-margin rule: P(violated) with its Monte Carlo interval")
 
 
 def _add_separation(page: RiskPage) -> None:
@@ -98,7 +99,7 @@ def add_review_section(page: RiskPage) -> None:
     _add_separation(page)
     _add_log_decrement_paragraph(page)
     _add_log_decrement_figures(page)
-    page.report.add_table(page.results.log_decrement, caption=f"Log-decrement rule δ ≥ "
+    page.add_table(page.results.log_decrement, caption=f"Log-decrement rule δ ≥ "
                           f"{page.results.config.log_decrement_minimum:g} at MCOS: the distribution (median, 5 % and "
                           "95 % points) and P(below the limit) with its Monte Carlo interval")
 
@@ -123,7 +124,7 @@ def _add_sensitivity_study(page: RiskPage) -> None:
                                                 first_conf=rows["S1_conf"] if "S1_conf" in rows else None),
                                caption=f"Sobol' indices of {output} from the sensitivity study ({sens.name}); error "
                                        "bars: bootstrap confidence half-widths.")
-        page.report.add_table(shown, caption=f"Sobol' indices of {output} from the sensitivity study, ranked by the "
+        page.add_table(shown, caption=f"Sobol' indices of {output} from the sensitivity study, ranked by the "
                                              "total index")
 
 
@@ -140,7 +141,7 @@ def _add_surrogate_ranking(page: RiskPage) -> None:
                                             first_conf=idx["S1_conf"]),
                            caption="Sobol' total (and first-order) indices of P(unstable up to MCOS) over the "
                                    "envelope, from the surrogate; error bars: bootstrap confidence half-widths.")
-    page.report.add_table(idx[["input", "ST", "ST_conf", "S1", "S1_conf"]],
+    page.add_table(idx[["input", "ST", "ST_conf", "S1", "S1_conf"]],
                           caption="Sobol' indices of P(unstable up to MCOS) over the envelope from the surrogate, "
                                   "ranked by the total index")
     page.key_results["strongest driver (surrogate, total Sobol' index)"] = (
@@ -200,7 +201,7 @@ def add_actions_section(page: RiskPage) -> None:
     for _, r in actions.iterrows():
         page.report.add_paragraph(f"{r['setting']} ({r['direction']} qualifying level; {r['other settings']}): "
                                   f"{r['explanation']} Band: {r['band']}. {r['over the envelope']}")
-    page.report.add_table(actions[["setting", "direction", "chosen_level", "unit", "band"]],
+    page.add_table(actions[["setting", "direction", "chosen_level", "unit", "band"]],
                           caption=f"Actions found for the target {cfg.target:g} at {page.level_txt} confidence")
 
 
@@ -222,8 +223,16 @@ def _add_validation(page: RiskPage) -> None:
                               f"{page.level_txt} Monte Carlo interval in {inside} of {len(v)} map cells; largest "
                               f"|difference| {float((v['surrogate_p'] - v['mc_p']).abs().max()):.2g}. Where they "
                               "disagree, the Monte Carlo number is the one to trust; the surrogate's own error is not "
-                              "in its interval.")
-    page.report.add_table(v, caption="Surrogate (classifier) against Monte Carlo, per map cell at MCOS")
+                              "in its interval (the table is in the appendix).")
+
+
+def add_validation_table(page: RiskPage) -> None:
+    """The surrogate against Monte Carlo per map cell (for the appendix), if there is a surrogate."""
+    v = page.results.validation
+    if v is None:
+        return
+    page.report.add_heading("The surrogate against Monte Carlo: the table")
+    page.add_table(v, caption="Surrogate (classifier) against Monte Carlo, per map cell at MCOS")
 
 
 def add_method_section(page: RiskPage) -> None:
