@@ -230,7 +230,7 @@ class _Verdict:
         for h in self.headlines:
             attr = f' data-value="{_data_value(h.value)}"' if h.value is not None else ""
             rows.append(f"<dt>{html.escape(h.label)}</dt><dd{attr}>{html.escape(h.text)}</dd>")
-        parts = [f'<section class="verdict" id="verdict" aria-label="Verdict">\n<h2>Verdict</h2>',
+        parts = ['<section class="verdict" id="verdict" aria-label="Verdict">\n<h2>Verdict</h2>',
                  f'<p class="question"><strong>Question:</strong> {html.escape(self.question)}</p>',
                  f'<p class="answer{state}">{html.escape(self.answer)}</p>',
                  "<dl>" + "".join(rows) + "</dl>"]

@@ -17,6 +17,7 @@ import numpy as np
 from uqspline.report.page import Headline
 from uqspline.report.sections.risk_figures import format_setting, setting_display
 from uqspline.report.sections.risk_results import LONG_TEXT, ActionResult, RiskPage, long_text
+from uqspline.uq.risk.estimates import format_probability
 
 __all__ = ["LONG_TEXT", "SOBOL_SLACK", "add_warnings", "estimate_text", "long_text", "set_verdict"]
 
@@ -25,11 +26,12 @@ def estimate_text(row: Mapping[str, Any], level: str) -> str:
     """A Monte Carlo estimate row as a short text with its interval, never a bare 0."""
     k, n = int(row["k"]), int(row["n"])
     counts = f"{k} of {n} samples"
+    f = format_probability  # 0.9971 reads "1 - 2.9e-03", never "1"
     if k == 0:
-        return f"below {row['upper_one_sided']:.2g} ({level} one-sided upper bound; {counts})"
+        return f"below {f(row['upper_one_sided'])} ({level} one-sided upper bound; {counts})"
     if k == n:
-        return f"above {row['lower']:.2g} ({level} lower bound; {counts})"
-    return f"{row['p']:.2g} ({level} CI {row['lower']:.2g} to {row['upper']:.2g}; {counts})"
+        return f"above {f(row['lower_one_sided'])} ({level} one-sided lower bound; {counts})"
+    return f"{f(row['p'])} ({level} CI {f(row['lower'])} to {f(row['upper'])}; {counts})"
 
 
 def _answer(page: RiskPage) -> tuple[str, bool | None]:
@@ -37,10 +39,11 @@ def _answer(page: RiskPage) -> tuple[str, bool | None]:
     where = "at the reference operating point"
     if est["upper_one_sided"] < target:
         return (f"Yes: the target is met {where}. P(unstable up to MCOS) is below "
-                f"{est['upper_one_sided']:.2g} with {page.level_txt} confidence, under the target {target:g}.", True)
+                f"{format_probability(est['upper_one_sided'])} with {page.level_txt} confidence, under the target "
+                f"{target:g}.", True)
     if est["lower"] > target:
-        return (f"No: the target is not met {where}. P(unstable up to MCOS) = {est['p']:.2g} "
-                f"({page.level_txt} CI {est['lower']:.2g} to {est['upper']:.2g}), above the target {target:g}.", False)
+        return (f"No: the target is not met {where}. P(unstable up to MCOS) is "
+                f"{estimate_text(est, page.level_txt)}, above the target {target:g}.", False)
     return (f"Not shown: {where} the {len(page.results.reference)} samples cannot tell P(unstable up to MCOS) from "
             f"the target {target:g} (estimate {estimate_text(est, page.level_txt)}); more samples are needed.", None)
 

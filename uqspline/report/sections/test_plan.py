@@ -3,9 +3,9 @@
 :func:`add_test_plan_section` lays out the computed tables of a test-plan study (``ranking.csv``,
 ``plan.csv``, ``identifiability.csv``, ``headlines.csv``, ``linear_gaussian_check.csv``, the
 campaign) as blocks of a :class:`uqspline.report.page.Report`, one small function per block:
-the reading, key results, the recommended plan, the ranked candidates, what cannot be learned,
-the risk headlines, the model forms, EIG against each setting, the campaign, the closed-form
-check, the loop and the provenance. Pressures are shown in MPa, speeds in r/min; the CSVs keep
+the verdict, the reading, key results, the recommended plan, the ranked candidates, what cannot
+be learned, the risk headlines, the model forms, EIG against each setting, the campaign, the
+loop; in the appendix the closed-form check and the provenance. Pressures are shown in MPa, speeds in r/min; the CSVs keep
 SI columns.
 """
 from __future__ import annotations
@@ -78,18 +78,41 @@ def _reading(report: "Report", provenance: Mapping[str, Any], settings: Mapping[
         "locked (a stable run unless the test records slip). The EIG is a nested Monte Carlo estimate: the "
         "prior-contrastive estimator on the pool, the marginal EIGs with an importance-sampled inner loop whose "
         "weights are the knowledge's conditional density; every candidate sees the same random numbers, so "
-        "differences between candidates are sharper than each estimate's ± (one Monte Carlo standard error).")
+        "differences between candidates are sharper than each estimate's ± (one Monte Carlo standard error). The "
+        "joint EIG exceeds the sum of the marginal ones where a test pins a combination of the parameters rather "
+        "than each (a measured threshold fixes the residual SFD damping given μ: the two trade off).")
 
 
 def _key_results(report: "Report", ranking: pd.DataFrame, plan: pd.DataFrame, structure: pd.DataFrame,
-                 check: pd.DataFrame, campaign_summary: pd.DataFrame | None) -> None:
+                 check: pd.DataFrame, campaign_summary: pd.DataFrame | None, paired: Mapping[str, Any]) -> None:
     best = ranking.iloc[0]
     items: list[tuple[str, Any]] = [("test that teaches the most (joint EIG, nats)",
-                                     f"{describe_test(best)}: {_pm(best, 'joint_eig')}")]
+                                     f"{describe_test(best)}: {_pm(best, 'joint_eig')}"),
+                                    ("its lead over the second (paired, same random numbers; nats)",
+                                     f"{paired['difference']:.3f} ± {paired['se']:.3f} over {paired['second_test']}")]
     for name in _marginals(ranking):
         row = ranking.loc[ranking[f"eig_{name}"].idxmax()]
         items.append((f"best test for {_NAMES.get(name, name)} (EIG, nats)", f"{describe_test(row)}: "
                                                                              f"{_pm(row, f'eig_{name}')}"))
+    for column in [c for c in ranking.columns if c.endswith("_variance_reduction")]:
+        if ranking[column].max() > 0:
+            row = ranking.loc[ranking[column].idxmax()]
+            name = column.removesuffix("_variance_reduction")
+            items.append((f"test that most reduces the uncertainty of {name} (its sd now → expected after)",
+                          f"{describe_test(row)}: {row[f'{name}_sd_now']:.3g} → {row[f'{name}_expected_sd_after']:.3g} "
+                          f"(variance −{row[column]:.3g} ± {row[f'{column}_se']:.2g})"))
+    other = [c for c in ranking.columns if c.startswith("log_bf_if_") and c.endswith("_true") and not c.endswith("_se")
+             and c != "log_bf_if_main_true"]
+    if other:
+        separation = ranking[["log_bf_if_main_true", other[0]]].min(axis=1)
+        label = "test that best tells the amplitude laws apart (expected log BF if X0 / if the other is true)"
+        for where, subset in (("", ranking.index), (", among the tests the calibration reads back",
+                                                     ranking.index[ranking["plan_may_use"]])):
+            row = ranking.loc[separation[subset].idxmax()]
+            items.append((label + where, f"{describe_test(row)}: {_pm(row, 'log_bf_if_main_true', 2)} / "
+                                         f"{_pm(row, other[0], 2)}"))
+            if row["plan_may_use"]:
+                break
     chosen = plan[plan["in_plan"]]
     items.append((f"recommended plan of {len(chosen)} (batch EIG, nats)",
                   "; ".join(describe_test(r) for _, r in chosen.iterrows()) + f": {_pm(chosen.iloc[-1], 'batch_eig')}"))
@@ -152,8 +175,12 @@ def _headline_block(report: "Report", ranking: pd.DataFrame, headlines: pd.DataF
     for _, h in headlines.iterrows():
         name = h.headline
         column = f"{name}_variance_reduction"
-        top = ranking.sort_values(column, ascending=False).head(5)
         spec = specs.get(name, {})
+        if h["sd"] == 0:
+            report.add_paragraph(f"{name} ({spec.get('description') or h.quantity}) is already decided: it is "
+                                 f"{h['mean']:.4g} at every draw of the knowledge, so no test can change it.")
+            continue
+        top = ranking.sort_values(column, ascending=False).head(5)
         cols = [f"{name}_sd_now", f"{name}_expected_sd_after", column, f"{column}_se"]
         cols += [c for c in (f"{name}_quantile_shift", f"{name}_quantile_shift_se") if c in top]
         shown = _with_tests(top, ["rank"], cols + ["joint_eig"])
@@ -163,7 +190,7 @@ def _headline_block(report: "Report", ranking: pd.DataFrame, headlines: pd.DataF
 
 
 def _model_form_block(report: "Report", ranking: pd.DataFrame) -> None:
-    other = [c for c in ranking.columns if c.startswith("log_bf_if_") and c.endswith("_true")
+    other = [c for c in ranking.columns if c.startswith("log_bf_if_") and c.endswith("_true") and not c.endswith("_se")
              and c != "log_bf_if_main_true"]
     if not other:
         return
@@ -199,7 +226,8 @@ def _campaign_block(report: "Report", campaign: pd.DataFrame | None, summary: pd
     c = settings.get("campaign") or {}
     report.add_heading("Simulated campaign: plan, random tests, the paper's matrix")
     report.add_paragraph(
-        f"{int(c.get('replications', 0))} synthetic truths drawn from the knowledge; for each, {len(reference)} tests "
+        f"{int(c.get('replications', 0))} synthetic truths drawn from the knowledge (those below: mean importance "
+        f"ESS of each strategy's posterior in the table); for each, {len(reference)} tests "
         f"chosen by the plan (the same for every truth), {len(reference)} drawn at random from the tests the plan may "
         f"use, and {c.get('reference_name', 'the reference')} ({'; '.join(reference)}). Outcomes from the full model "
         "at the truth, then the knowledge re-weighted by them (the truth's own draw left out). A ratio below 1: the "
@@ -230,25 +258,53 @@ def _loop_block(report: "Report") -> None:
         "the new posterior and plans the next test. docs/test_planning.md gives the details.")
 
 
-def _provenance_block(report: "Report", provenance: Mapping[str, Any], timings: Mapping[str, float],
-                      counts: Mapping[str, int]) -> None:
+def _provenance_block(report: "Report", provenance: Mapping[str, Any], counts: Mapping[str, int]) -> None:
     items = [(k, v if v is not None else "–") for k, v in provenance.items() if not isinstance(v, Mapping)]
     if isinstance(provenance.get("alternative"), Mapping):
         items += [(f"alternative {k}", v) for k, v in provenance["alternative"].items()]
-    items += [(f"time {k.removesuffix('_s')} (s)", round(v, 1)) for k, v in timings.items()]
     items += [(k.replace("_", " "), v) for k, v in counts.items()]
-    report.add_key_values(dict(items), caption="Provenance, timings and forward-model runs")
+    report.add_key_values(dict(items), caption="Provenance and forward-model runs")
+
+
+def _verdict(report: "Report", ranking: pd.DataFrame, plan: pd.DataFrame, structure: pd.DataFrame,
+             campaign_summary: pd.DataFrame | None, paired: Mapping[str, Any]) -> None:
+    """The verdict block (shown first): the test to run next, the numbers it rests on."""
+    best = ranking.iloc[0]
+    chosen = plan[plan["in_plan"]]
+    lost = [_NAMES.get(p, p) for p in structure.loc[structure.verdict == "not identifiable", "parameter"]]
+    headlines = [("joint EIG of that test (nats)", _pm(best, "joint_eig"), float(best["joint_eig"])),
+                 ("its lead over the next best (paired, nats)", f"{paired['difference']:.3f} ± {paired['se']:.3f}",
+                  float(paired["difference"])),
+                 (f"batch EIG of the plan of {len(chosen)} (nats)", _pm(chosen.iloc[-1], "batch_eig"),
+                  float(chosen.iloc[-1]["batch_eig"]))]
+    if campaign_summary is not None:
+        row = campaign_summary.set_index("comparison").loc["plan / random"]
+        headlines.append(("simulated campaign: posterior sd, plan ÷ random (μ, β0)",
+                          f"{row.sd_ratio_mu:.2f}, {row.sd_ratio_sfd_gas_fraction:.2f}", float(row.sd_ratio_mu)))
+    report.set_verdict(
+        "Which test on the rig should be run next, and what can no test of the candidate space teach?",
+        f"Run {describe_test(best)} next: of the {len(ranking)} candidates it teaches the most about the calibrated "
+        f"parameters. No test of the space can identify {', '.join(lost) or 'nothing: every parameter enters'}"
+        + (" (the model's outcome does not depend on it)." if lost else "."),
+        headlines, met=None,
+        action="Run it, append its outcome to the calibration's tests CSV, rerun the calibration and then this plan "
+               f"(the loop below); the plan of {len(chosen)} is " + "; ".join(describe_test(r) for _, r in
+                                                                              chosen.iterrows()) + ".",
+        caveat="EIG on the calibration's surrogate (its error added to the noise), for the model forms and knowledge "
+               "stated below; the plan is a batch, not adaptive.")
 
 
 def add_test_plan_section(report: "Report", *, ranking: pd.DataFrame, plan: pd.DataFrame, structure: pd.DataFrame,
                           headlines: pd.DataFrame, headline_specs: Mapping[str, Mapping[str, Any]],
                           check: pd.DataFrame, campaign: pd.DataFrame | None, campaign_summary: pd.DataFrame | None,
                           frozen: Mapping[str, float], provenance: Mapping[str, Any], settings: Mapping[str, Any],
-                          timings: Mapping[str, float], counts: Mapping[str, int], reference: Sequence[str]) -> None:
+                          counts: Mapping[str, int], reference: Sequence[str], paired: Mapping[str, Any]) -> None:
     """The report of a test-plan study (module docstring); every argument is a computed table or
     mapping of the study (``uqspline.studies.kinds.test_plan.write``)."""
+    _verdict(report, ranking, plan, structure, campaign_summary, paired)
     _reading(report, provenance, settings, len(ranking))
-    _key_results(report, ranking, plan, structure, check, campaign_summary)
+    report.add_contents()
+    _key_results(report, ranking, plan, structure, check, campaign_summary, paired)
     _plan_block(report, plan, settings)
     _ranking_block(report, ranking, headlines)
     _structure_block(report, structure, frozen, float(settings["identifiability_tolerance_rpm"]))
@@ -256,6 +312,7 @@ def add_test_plan_section(report: "Report", *, ranking: pd.DataFrame, plan: pd.D
     _model_form_block(report, ranking)
     _figures_block(report, ranking, plan)
     _campaign_block(report, campaign, campaign_summary, settings, reference)
-    _check_block(report, check)
     _loop_block(report)
-    _provenance_block(report, provenance, timings, counts)
+    report.start_appendix()
+    _check_block(report, check)
+    _provenance_block(report, provenance, counts)

@@ -24,7 +24,8 @@ SETTING_LABELS = {
     "max_speed_rpm": ("speed ceiling (r/min)", 1.0),
 }
 _QUANTITIES = (("joint_eig", "joint (μ, clearance, β0, discrepancy)"), ("eig_mu", "μ"),
-               ("eig_sfd_gas_fraction", "β0"), ("eig_clearance_scale", "clearance"))
+               ("eig_sfd_gas_fraction", "β0"), ("eig_clearance_scale", "clearance"),
+               ("eig_discrepancy_sd_rpm", "discrepancy sd"))
 
 
 def plot_eig_by_setting(ranking: pd.DataFrame) -> Figure:

@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 
 from uqspline.uq.risk.estimates import (ProbabilityEstimate, _as_indicator, _check_confidence, _clopper_pearson,
-                                        _estimate_from_counts, _format_confidence, _format_probability)
+                                        _estimate_from_counts, _format_confidence, format_probability)
 
 __all__ = ["SettingSearch", "minimum_setting_for_target", "qualifying_band", "samples_needed_for_zero_failures"]
 
@@ -131,7 +131,7 @@ def minimum_setting_for_target(
             None,
             None,
             f"No {setting_column} meets P < {target:g} at {level} confidence; the lowest upper "
-            f"bound is {_format_probability(table['upper_one_sided'][best])} at "
+            f"bound is {format_probability(table['upper_one_sided'][best])} at "
             f"{setting_column} = {table['setting'][best]:g}.",
         )
     chosen = int(np.flatnonzero(table["qualifies"].to_numpy())[0])

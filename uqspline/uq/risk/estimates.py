@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
-__all__ = ["ProbabilityEstimate", "count_estimate", "estimate_row", "probability_estimate"]
+__all__ = ["ProbabilityEstimate", "count_estimate", "estimate_row", "format_probability", "probability_estimate"]
 
 
 def _check_confidence(confidence: float) -> float:
@@ -42,7 +42,7 @@ def _clopper_pearson(k, n, confidence: float) -> dict[str, np.ndarray]:
     }
 
 
-def _format_probability(x: float) -> str:
+def format_probability(x: float) -> str:
     """A probability for a sentence: never a bare 0 for a tiny number, never '1' for 0.9997."""
     if x == 0.0 or x == 1.0:
         return f"{x:g}"
@@ -105,14 +105,14 @@ class ProbabilityEstimate:
         level = _format_confidence(self.confidence)
         counts = f"{self.k} of {self.n} samples"
         if self.k == 0:
-            bound = _format_probability(self.upper_one_sided)
+            bound = format_probability(self.upper_one_sided)
             return f"{event} is below {bound} with {level} confidence ({counts})"
         if self.k == self.n:
-            bound = _format_probability(self.lower_one_sided)
+            bound = format_probability(self.lower_one_sided)
             return f"{event} is above {bound} with {level} confidence ({counts})"
         return (
-            f"{event} = {_format_probability(self.p)} ({level} CI {_format_probability(self.lower)}"
-            f" to {_format_probability(self.upper)}; {counts})"
+            f"{event} = {format_probability(self.p)} ({level} CI {format_probability(self.lower)}"
+            f" to {format_probability(self.upper)}; {counts})"
         )
 
 
@@ -178,7 +178,8 @@ def count_estimate(k: int, n: int, confidence: float = 0.95) -> ProbabilityEstim
 
 def estimate_row(indicator, confidence: float = 0.95, event: str = "P(unstable)") -> dict[str, Any]:
     """The estimate of a per-sample indicator as one table row: ``n, k, p, se, lower, upper,
-    upper_one_sided`` and its ``statement`` for ``event``."""
+    lower_one_sided, upper_one_sided`` and its ``statement`` for ``event``."""
     est = probability_estimate(np.asarray(indicator, dtype=bool), confidence)
     return {"n": est.n, "k": est.k, "p": est.p, "se": est.standard_error, "lower": est.lower, "upper": est.upper,
-            "upper_one_sided": est.upper_one_sided, "statement": est.statement(event)}
+            "lower_one_sided": est.lower_one_sided, "upper_one_sided": est.upper_one_sided,
+            "statement": est.statement(event)}
