@@ -28,6 +28,7 @@ from uqspline.studies.schema import calibration as calibration_schema
 from uqspline.studies.schema import paper_figures as paper_figures_schema
 from uqspline.studies.schema import risk as risk_schema
 from uqspline.studies.schema import sensitivity as sensitivity_schema
+from uqspline.studies.schema import test_plan as test_plan_schema
 
 if TYPE_CHECKING:
     from uqspline.studies.runner import StudyRun
@@ -110,7 +111,8 @@ KINDS: Mapping[str, StudyKind] = types.MappingProxyType({
                          description="Bayesian calibration (PyMC, ArviZ) against test thresholds"),
     "risk": _kind("risk", "risk", schema=risk_schema.TABLES, needs_samples=True, reports=True,
                   description="probabilistic instability-risk report"),
-    "test_plan": _kind("test_plan", "test_plan", schema=importlib.import_module("uqspline.studies.schema.test_plan").TABLES, reports=True, description="the next physical test, ranked by expected information gain"),
+    "test_plan": _kind("test_plan", "test_plan", schema=test_plan_schema.TABLES, reports=True,
+                       description="the next physical test, ranked by expected information gain"),
 })
 
 

@@ -27,7 +27,7 @@ import numpy as np
 from scipy import special
 
 __all__ = ["LOCKED", "P_LOCKED_FLOOR", "STABLE", "THRESHOLD", "Outcomes", "Prediction", "log_likelihood",
-           "log_likelihood_matrix", "simulate"]
+           "log_likelihood_matrix", "log_likelihood_rows", "simulate"]
 
 #: Outcome codes.
 THRESHOLD, STABLE, LOCKED = 0, 1, 2
@@ -38,7 +38,8 @@ _LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
 
 @dataclass(frozen=True)
 class Prediction:
-    """The model's outcome distribution of one test at each parameter draw (arrays of one shape).
+    """The model's outcome distribution of one test at each parameter draw (arrays that broadcast
+    together; a (1, m) array holds values shared by every row).
 
     Attributes
     ----------
@@ -52,10 +53,8 @@ class Prediction:
     p_locked: np.ndarray
 
     def __post_init__(self) -> None:
-        arrays = [np.asarray(getattr(self, k), dtype=float) for k in ("threshold_rpm", "sd_rpm", "p_locked")]
-        arrays = np.broadcast_arrays(*arrays)
-        for k, a in zip(("threshold_rpm", "sd_rpm", "p_locked"), arrays):
-            object.__setattr__(self, k, np.array(a))
+        for k in ("threshold_rpm", "sd_rpm", "p_locked"):
+            object.__setattr__(self, k, np.asarray(getattr(self, k), dtype=float))
 
     def take(self, index) -> "Prediction":
         """The prediction at some draws (``index`` into the first axis)."""
@@ -98,46 +97,81 @@ def log_likelihood(outcomes: Outcomes, prediction: Prediction, ceiling_rpm: floa
     y = np.asarray(outcomes.value_rpm, dtype=float)
     s, sd = prediction.threshold_rpm, prediction.sd_rpm
     log_p, log_q = _log_weights(prediction.p_locked)
-    if locking_observed:
-        observed = log_q + _log_normal_pdf(y, s, sd)
-        stable = log_q + _log_survival(ceiling_rpm, s, sd)
-        return np.where(kind == THRESHOLD, observed, np.where(kind == LOCKED, log_p, stable))
-    observed = np.logaddexp(log_q + _log_normal_pdf(y, s, sd), log_p + _log_normal_pdf(y, limit_rpm, sd))
-    stable = np.logaddexp(log_q + _log_survival(ceiling_rpm, s, sd), log_p + _log_survival(ceiling_rpm, limit_rpm, sd))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        slipping_seen, slipping_stable = log_q + _log_normal_pdf(y, s, sd), log_q + _log_survival(ceiling_rpm, s, sd)
+        if locking_observed:
+            return np.where(kind == THRESHOLD, slipping_seen, np.where(kind == LOCKED, log_p, slipping_stable))
+        if math.isfinite(limit_rpm):
+            locked_seen = log_p + _log_normal_pdf(y, limit_rpm, sd)
+            locked_stable = log_p + _log_survival(ceiling_rpm, limit_rpm, sd)
+        else:   # no speed limit: a locked run is never seen unstable
+            locked_seen, locked_stable = -np.inf, log_p
+        observed = np.logaddexp(slipping_seen, locked_seen)
+        stable = np.logaddexp(slipping_stable, locked_stable)
     return np.where(kind == THRESHOLD, observed, stable)
+
+
+def _rows(prediction: Prediction, rows: np.ndarray) -> Prediction:
+    """The prediction for some outcome rows: (n, m) arrays are sliced, (1, m) ones kept."""
+    def part(a):
+        return a if a.shape[0] == 1 else a[rows]
+
+    return Prediction(part(prediction.threshold_rpm), part(prediction.sd_rpm), part(prediction.p_locked))
+
+
+def _seen_fast(y: np.ndarray, pred: Prediction, limit_rpm: float, locking_observed: bool) -> np.ndarray:
+    """log-likelihood of observed thresholds ``y`` (n, 1) under ``pred`` ((n, m) or (1, m)), the
+    locked part of the mixture kept only where a draw more likely locks than slips."""
+    log_p, log_q = _log_weights(pred.p_locked)
+    z = (y - pred.threshold_rpm) / pred.sd_rpm
+    out = -0.5 * z * z + (log_q - np.log(pred.sd_rpm) - _LOG_SQRT_2PI)
+    out = np.array(np.broadcast_to(out, np.broadcast_shapes(y.shape, pred.threshold_rpm.shape)))
+    if locking_observed or not math.isfinite(limit_rpm):
+        return out
+    mixed = np.broadcast_to(pred.p_locked > 0.5, out.shape)
+    if mixed.any():
+        b = np.broadcast_to(log_p + _log_normal_pdf(y, limit_rpm, pred.sd_rpm), out.shape)
+        out[mixed] = np.logaddexp(out[mixed], b[mixed])
+    return out
+
+
+def log_likelihood_rows(outcomes: Outcomes, prediction: Prediction, ceiling_rpm: float, limit_rpm: float,
+                        locking_observed: bool = False) -> np.ndarray:
+    """``L[i, j]`` = log-likelihood of outcome ``i`` (outcomes (n,)) under column ``j`` of the
+    prediction ((n, m): one row per outcome, or (1, m): the same draws for every outcome).
+
+    The values of :func:`log_likelihood`, computed faster: each kind of outcome takes only its
+    own branch; with a single prediction row a stable (or locked) row does not depend on ``i``;
+    and for a draw that more likely slips than locks (p ≤ 1/2) the locked part of an observed
+    threshold, a normal centred on the speed limit, is left out of the mixture. It is below e⁻³⁰
+    of the slipping part whenever that part is within about seven sd of the observation, i.e.
+    wherever the term can matter in a sum over draws.
+    """
+    kind, y = np.asarray(outcomes.kind), np.asarray(outcomes.value_rpm, dtype=float)
+    arrays = (prediction.threshold_rpm, prediction.sd_rpm, prediction.p_locked)
+    out = np.empty((kind.size, max(a.shape[-1] for a in arrays)))
+    shared = all(a.shape[0] == 1 for a in arrays)
+    for code in (THRESHOLD, STABLE, LOCKED):
+        rows = np.flatnonzero(kind == code)
+        if not rows.size:
+            continue
+        pred = _rows(prediction, rows)
+        if code == THRESHOLD:
+            out[rows] = _seen_fast(y[rows, None], pred, limit_rpm, locking_observed)
+            continue
+        first = rows[:1] if shared else rows
+        part = log_likelihood(Outcomes(np.full((first.size, 1), code), np.full((first.size, 1), ceiling_rpm)), pred,
+                              ceiling_rpm, limit_rpm, locking_observed)
+        out[rows] = part
+    return out
 
 
 def log_likelihood_matrix(outcomes: Outcomes, prediction: Prediction, ceiling_rpm: float, limit_rpm: float,
                           locking_observed: bool = False) -> np.ndarray:
-    """``L[i, j]`` = log-likelihood of outcome ``i`` under draw ``j`` (outcomes (n,), prediction (m,)).
-
-    The same values as :func:`log_likelihood` on the outer product, computed faster: a stable
-    (or locked) row does not depend on ``i``, and for a draw that more likely slips than locks
-    (p ≤ 1/2) the locked part of an observed threshold, a normal centred on the speed limit, is
-    left out of the mixture. It is below e⁻³⁰ of the slipping part whenever that part is within
-    about seven sd of the observation, i.e. wherever the term can matter in a sum over draws.
-    """
-    kind, y = np.asarray(outcomes.kind), np.asarray(outcomes.value_rpm, dtype=float)
-    s, sd = prediction.threshold_rpm, prediction.sd_rpm
-    n, m = len(kind), len(s)
-    rows = {}
-    for code in (STABLE, LOCKED):
-        rows[code] = log_likelihood(Outcomes(np.full(m, code), np.full(m, ceiling_rpm)), prediction, ceiling_rpm,
-                                    limit_rpm, locking_observed)
-    out = np.where((kind == LOCKED)[:, None], rows[LOCKED][None, :], rows[STABLE][None, :])
-    seen = np.flatnonzero(kind == THRESHOLD)
-    if seen.size:
-        log_p, log_q = _log_weights(prediction.p_locked)
-        inv = 1.0 / sd
-        z = y[seen, None] * inv[None, :] - (s * inv)[None, :]
-        block = -0.5 * z * z + (log_q - np.log(sd) - _LOG_SQRT_2PI)[None, :]
-        mixed = np.flatnonzero(prediction.p_locked > 0.5) if not locking_observed else np.array([], int)
-        if mixed.size:
-            sub = Outcomes(np.full((seen.size, 1), THRESHOLD), y[seen, None])
-            part = Prediction(s[mixed][None, :], sd[mixed][None, :], prediction.p_locked[mixed][None, :])
-            block[:, mixed] = log_likelihood(sub, part, ceiling_rpm, limit_rpm)
-        out[seen] = block
-    return out.reshape(n, m)
+    """``L[i, j]`` = log-likelihood of outcome ``i`` (n,) under draw ``j`` of the prediction (m,):
+    :func:`log_likelihood_rows` with one prediction row."""
+    shared = Prediction(prediction.threshold_rpm[None, :], prediction.sd_rpm[None, :], prediction.p_locked[None, :])
+    return log_likelihood_rows(outcomes, shared, ceiling_rpm, limit_rpm, locking_observed)
 
 
 def simulate(prediction: Prediction, ceiling_rpm: float, limit_rpm: float, uniforms: np.ndarray,

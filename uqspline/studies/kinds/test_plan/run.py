@@ -10,6 +10,7 @@ through the study's evaluation store (:meth:`StudyRun.evaluate`): a rerun reuses
 """
 from __future__ import annotations
 
+import logging
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -25,13 +26,16 @@ from uqspline.uq.calibration import MODEL_PARAMETERS, prior_draws
 from uqspline.uq.test_design import (AlternativeForm, Headline, Knowledge, SurrogateTestModel, build_pool,
                                      campaign_design, campaign_outcomes, campaign_posteriors, campaign_summary,
                                      conditions_of, data_log_density, greedy_plan, headline_table, headline_values,
-                                     knowledge_from_draws, linear_gaussian_check, pairs, rank_tests, slipping_samples,
+                                     knowledge_from_draws, linear_gaussian_check, paired_difference, pairs, rank_tests,
+                                     slipping_samples,
                                      structural_design, structural_effects, tabulated_predictions, thresholds_of)
 
 if TYPE_CHECKING:
     from uqspline.studies.runner import StudyRun
 
 __all__ = ["Results", "run"]
+
+log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -52,8 +56,8 @@ class _Context:
         return int(self.cfg.table["seed"])
 
     def say(self, text: str) -> None:
-        if not self.run.quiet:
-            print(text, flush=True)
+        """A stage line (stderr through logging, as every kind)."""
+        log.info(text)
 
     def forward(self, rows: pd.DataFrame, label: str, amplitude_law: str | None = None) -> np.ndarray:
         """Thresholds (r/min) of (draw, condition) rows through the evaluation store."""
@@ -82,6 +86,7 @@ class Results:
     campaign_summary: pd.DataFrame | None
     frozen: Mapping[str, float]
     pool_size: int
+    paired: Mapping[str, float]
     timings: Mapping[str, float]
     counts: Mapping[str, int]
 
@@ -98,7 +103,7 @@ def _knowledge(ctx: _Context, model: SurrogateTestModel) -> Knowledge:
     s = ctx.cfg.sources
     density = data_log_density(s.priors, s.data, model)
     if s.knowledge == "posterior":
-        return knowledge_from_draws(s.idata, density, f"posterior {s.posterior_path.name} ({s.run})",
+        return knowledge_from_draws(s.idata, density, f"the calibration posterior {s.posterior_path.name} (run {s.run})",
                                     ctx.cfg.friction_curve, seed=ctx.seed)
     draws = prior_draws(s.priors, int(ctx.table["prior_draws"]), ctx.seed)
     return knowledge_from_draws(draws, density, "the priors", ctx.cfg.friction_curve, seed=ctx.seed)
@@ -186,13 +191,19 @@ def _estimate(ctx: _Context, knowledge: Knowledge, model: SurrogateTestModel, fr
     alternative, n_alt = _timed(ctx, "alternative", _alternative, ctx, model)
     ctx.counts["alternative_draws"] = n_alt
     headlines = _headlines(ctx, pool, model)
+    # a marginal EIG for each model parameter that enters the outcome (the joint EIG
+    # covers the discrepancy sd too)
     marginal = [p for p in MODEL_PARAMETERS if p not in frozen]
     ctx.say(f"{ctx.run.study.name}: ranking {len(ctx.cfg.tests)} candidate tests on {pool.n} draws")
     ranking = _timed(ctx, "ranking", rank_tests, pool, marginal=marginal, grid_points=int(t["grid_points"]),
                      inner_draws=int(t["inner_draws"]), headlines=headlines, alternative=alternative, seed=ctx.seed)
     plan = _timed(ctx, "plan", greedy_plan, pool, ctx.cfg.steps, ctx.cfg.eligible,
                   ctx.cfg.tests["cost"].to_numpy(), bool(t["allow_repeats"]))
-    return pool, headlines, ranking, plan
+    first, second = ranking.sort_values("joint_eig", ascending=False)["test"].to_list()[:2] if len(ranking) > 1 \
+        else (0, 0)
+    paired = paired_difference(pool, first, second)
+    return pool, headlines, ranking, plan, {"first": int(first), "second": int(second), "difference": paired.value,
+                                            "se": paired.se}
 
 
 def run(run: "StudyRun") -> dict[str, Any]:
@@ -205,14 +216,12 @@ def run(run: "StudyRun") -> dict[str, Any]:
     structure, frozen = _timed(ctx, "structural_check", _structural, ctx, knowledge0)
     model = SurrogateTestModel(s.surrogate, s.constants, s.locking_sd_log, frozen=frozen)
     knowledge = _knowledge(ctx, model)
-    pool, headlines, ranking, plan = _estimate(ctx, knowledge, model, frozen)
+    pool, headlines, ranking, plan, paired = _estimate(ctx, knowledge, model, frozen)
     check = _timed(ctx, "linear_gaussian_check", linear_gaussian_check, int(ctx.table["draws"]),
                    grid_points=int(ctx.table["grid_points"]), inner_draws=int(ctx.table["inner_draws"]), seed=ctx.seed)
     campaign, summary = _timed(ctx, "campaign", _campaign, ctx, knowledge, model, plan)
     ctx.timings["total_s"] = time.perf_counter() - started
     results = Results(ctx.cfg, knowledge, ranking, plan, structure, headline_table(headlines), check, campaign,
-                      summary, frozen, pool.n, dict(ctx.timings), dict(ctx.counts))
-    details = write_outputs(results, run.output_dir, run.study.name)
-    ctx.say(details["summary"])
-    return details
+                      summary, frozen, pool.n, paired, dict(ctx.timings), dict(ctx.counts))
+    return write_outputs(results, run.output_dir, run.study.name, run.study.path.parent)
 
