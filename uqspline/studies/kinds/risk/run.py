@@ -172,11 +172,10 @@ def _provenance(study: Any, source: InputSource, results: Any, counts: Mapping[s
         "seeds (envelope, critical speeds, surrogate)": ", ".join(str(seed[k]) for k in
                                                                   ("envelope", "critical", "surrogate")),
         "rows (design points incl. repeats)": counts["rows"],
-        "repeated design points (run once)": counts["duplicates"],
         "failed evaluations": counts["failed"],
         "rows per block": ", ".join(f"{k}: {v}" for k, v in counts["by_block"].items()),
         "statuses": ", ".join(f"{k}: {v}" for k, v in counts["by_status"].items()),
-        "this run (runs made and reused, executor, wall times, host)": "run.json beside this page",
+        "this run (runs made, reused and repeated, executor, wall times, host)": "run.json beside this page",
     }
 
 
