@@ -46,6 +46,7 @@ import json
 import os
 import socket
 import sqlite3
+import time
 import types
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
@@ -174,10 +175,20 @@ class EvaluationStore:
         if read_only:
             self._connection = _read_only_connection(self.path, timeout_s)
             return
-        try:
-            self._open(timeout_s)
-        except sqlite3.Error as exc:
-            raise StoreError(f"evaluation store {self.path}: {exc}") from exc
+        deadline = time.monotonic() + timeout_s
+        while True:
+            try:
+                self._open(timeout_s)
+                return
+            except sqlite3.OperationalError as exc:
+                # Two processes opening a new store at once: SQLite can refuse the second one's
+                # switch to WAL at once ("database is locked") instead of waiting for the busy
+                # timeout; the switch is idempotent, so try again until the timeout.
+                if "locked" not in str(exc) or time.monotonic() > deadline:
+                    raise StoreError(f"evaluation store {self.path}: {exc}") from exc
+                time.sleep(0.05)
+            except sqlite3.Error as exc:
+                raise StoreError(f"evaluation store {self.path}: {exc}") from exc
 
     def _open(self, timeout_s: float) -> None:
         # isolation_level=None: no implicit transactions; every write below says BEGIN IMMEDIATE
