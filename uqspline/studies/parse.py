@@ -28,7 +28,7 @@ from uqspline.forward import ParameterMap
 from uqspline.physics.lubrication import LUBRICATION_BOUNDS, LUBRICATION_INPUTS, OIL_FLOW
 from uqspline.physics.assembly import build_model
 from uqspline.rig import Rig, RigError, load_rig
-from uqspline.studies.guards import check_design_size
+from uqspline.studies.guards import check_design_size, project_root
 from uqspline.studies.registry import KINDS, StudyKind
 from uqspline.studies.schema import SchemaError, is_number, join, line_of
 from uqspline.studies.schema import common
@@ -77,13 +77,6 @@ def _scalar_value(value: Any, where: str, *, allow_list: bool = False) -> Any:
 
 # ----------------------------------------------------------------------------------------------
 # Parsing
-
-
-def _repo_root(start: Path) -> Path | None:
-    for folder in (start, *start.parents):
-        if (folder / "pyproject.toml").is_file() or (folder / ".git").exists():
-            return folder
-    return None
 
 
 def default_seed(name: str) -> int:
@@ -482,7 +475,7 @@ def _rig_and_output(head: Mapping, base: Path) -> tuple[Path, Rig, Path]:
     if head.get("output") is not None:
         output_dir = (base / head["output"]).resolve()
     else:
-        output_dir = (_repo_root(base) or base) / "reports" / head["name"]
+        output_dir = project_root(base) / "reports" / head["name"]
     if output_dir.exists() and not output_dir.is_dir():
         raise SchemaError("study.output", f"{output_dir} exists and is not a folder")
     return rig_path, base_rig, output_dir

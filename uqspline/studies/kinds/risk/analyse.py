@@ -20,7 +20,8 @@ from uqspline.report.sections.risk_figures import setting_column, setting_displa
 from uqspline.report.sections.risk_results import MapResult, RiskResults
 from uqspline.studies.kinds.risk.actions import action_result
 from uqspline.studies.kinds.risk.critical import critical_result, critical_speeds_nominal, log_decrement_table
-from uqspline.studies.kinds.risk.plan import derived_seed, repo_root, study_folder, unstable
+from uqspline.studies.guards import project_root
+from uqspline.studies.kinds.risk.plan import derived_seed, study_folder, unstable
 from uqspline.studies.kinds.risk.surrogate import (Surrogate, fit_surrogate, read_sensitivity, surrogate_cell,
                                                    surrogate_sobol)
 from uqspline.studies.store import FAILED
@@ -39,7 +40,7 @@ def seeds(study: Any) -> dict[str, int]:
 
 def shown(path: Path, study: Any) -> str:
     """A path as the page shows it: relative to the repository when it lies inside it."""
-    root = repo_root(study_folder(study))
+    root = project_root(study_folder(study))
     try:
         return str(Path(path).resolve().relative_to(root))
     except ValueError:
@@ -174,7 +175,7 @@ def _ranking_results(cfg: RiskConfig, study: Any, surrogate: Surrogate, seed: in
     """The Sobol' indices of a sensitivity study's output folder and of the surrogate."""
     base = study_folder(study)
     sens_dir = ((base / cfg.sensitivity_dir).resolve() if cfg.sensitivity_dir
-                else repo_root(base) / "reports" / "sensitivity")
+                else project_root(base) / "reports" / "sensitivity")
     return {"sensitivity_dir": shown(sens_dir, study),
             "sensitivity": read_sensitivity(sens_dir, lambda path: shown(path, study)),
             "sobol": surrogate_sobol(cfg, surrogate, seed, timings)}

@@ -19,13 +19,14 @@ import numpy as np
 import pandas as pd
 
 from uqspline.physics.lubrication import LUBRICATION_INPUTS, OIL_FLOW, friction_from_inputs
+from uqspline.studies.guards import project_root
 from uqspline.studies.store import FAILED
 from uqspline.uq.designs import space_design, unit_hypercube
 from uqspline.uq.inputs import InputSpace, UncertainParameter
 from uqspline.uq.risk.config import InputSource, RiskConfig
 
 __all__ = ["DRAW", "LABELS", "confirmation_plan", "derived_seed", "load_input_source", "plan_risk_design",
-           "repo_root", "study_folder", "surrogate_space", "unstable"]
+           "study_folder", "surrogate_space", "unstable"]
 
 #: Label columns of the risk design (not model parameters).
 LABELS = ("block", "map", "level", "stage", "sample")
@@ -34,14 +35,6 @@ DRAW = "posterior_draw"
 #: The calibration's posterior files, most wanted first: the main run (NUTS on the surrogate, then
 #: SMC on the full model); the sensitivity runs (wider prior, no discrepancy term) come last.
 _POSTERIOR_ORDER = ("posterior_nuts_surrogate.nc", "posterior_smc_model.nc", "posterior_smc_surrogate.nc")
-
-
-def repo_root(start: Path) -> Path:
-    """The repository folder holding ``start`` (``pyproject.toml`` or ``.git``), else ``start``."""
-    for folder in (start, *start.parents):
-        if (folder / "pyproject.toml").is_file() or (folder / ".git").exists():
-            return folder
-    return start
 
 
 def study_folder(study: Any) -> Path:
@@ -55,7 +48,7 @@ def study_folder(study: Any) -> Path:
 def _posterior_candidates(cfg: RiskConfig, study: Any) -> list[Path]:
     if cfg.posterior_file is not None:
         return [(study_folder(study) / cfg.posterior_file).resolve()]
-    folder = repo_root(study_folder(study)) / "reports" / "calibration"
+    folder = project_root(study_folder(study)) / "reports" / "calibration"
     if not folder.is_dir():
         return []
 
