@@ -1,14 +1,18 @@
-"""Benchmark of the forward function on the reference rig (prints figures; asserts nothing).
+"""Benchmark of the forward function (prints figures; asserts nothing).
 
-    python benchmarks/forward.py            # 1000-sample timing, 200-sample accuracy, ROSS if installed
-    python benchmarks/forward.py --quick    # 200 / 40 samples
+    python benchmarks/forward.py            # 300 operating points x 3 rounds, 40 structural, 200 Sobol' rows
+    python benchmarks/forward.py --quick    # 100 x 2, 16, 60
 
-Prints:
-* median time per sample (threshold + critical speed), one core (serial, BLAS 1 thread) and all
-  cores (process pool), over a batch of random samples of μ, T, clearance and SFD damping;
-* worst and median threshold difference from a full-order reference (all nodal DOFs, fine 25 r/min
-  scan, 0.001 r/min root refinement) over random samples;
-* the largest difference between serial and parallel results, and between batch sizes;
+Prints, with the machine's load average before and after (the machine is shared: compare only
+figures taken in the same run):
+* CPU ms per operating-point sample (μ, T, clearance, SFD damping; serial, one BLAS thread) with
+  every threshold-search shortcut, with none (the exhaustive search), and with each shortcut
+  switched off in turn — interleaved rounds, medians — and each shortcut's share of the gain;
+* the agreement of the fast search with the exhaustive one, and of the reduced model with the
+  full-order model (same grid and tolerance, exhaustive), in r/min;
+* CPU ms per structural sample (b1 stiffness and output-end face width vary in every row);
+* a 10^5-run Sobol' study of the ``studies/sensitivity.toml`` inputs on all cores, extrapolated
+  from a measured process-pool run of uniform samples of those inputs;
 * the ROSS comparison of benchmarks/ross_comparison.py when ROSS is installed (bench extra).
 """
 from __future__ import annotations
@@ -16,8 +20,11 @@ from __future__ import annotations
 import argparse
 import functools
 import os
+import statistics
 import sys
 import time
+import tomllib
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -25,6 +32,13 @@ import pandas as pd
 
 ROOT = Path(__file__).resolve().parents[1]
 RIG = ROOT / "data" / "rigs" / "dai2023.toml"
+STUDY = ROOT / "studies" / "sensitivity.toml"
+SHORTCUTS = ("no_circulation", "supercritical", "lazy_scan", "batched_refinement")
+
+
+def load_average() -> str:
+    one, five, fifteen = os.getloadavg()
+    return f"load average {one:.2f}, {five:.2f}, {fifteen:.2f} on {os.cpu_count()} cores"
 
 
 def random_samples(n: int, seed: int) -> pd.DataFrame:
@@ -37,28 +51,104 @@ def random_samples(n: int, seed: int) -> pd.DataFrame:
     })
 
 
-def time_serial(rig, samples, forward):
-    t = time.perf_counter()
-    out = forward(rig, samples)
-    return out, (time.perf_counter() - t) / len(samples)
+def study_samples(n: int, seed: int) -> pd.DataFrame:
+    """Uniform samples of the sensitivity study's inputs (its ranges)."""
+    inputs = tomllib.loads(STUDY.read_text())["inputs"]
+    rng = np.random.default_rng(seed)
+    return pd.DataFrame({name: rng.uniform(spec["lower"], spec["upper"], n) for name, spec in inputs.items()})
 
 
-def time_parallel(rig, samples, forward, workers):
+def cpu_per_sample(fn, samples) -> tuple[float, pd.DataFrame]:
+    t = time.process_time()
+    out = fn(samples)
+    return (time.process_time() - t) / len(samples), out
+
+
+def interleaved(configs: dict, samples, rounds: int) -> tuple[dict, dict]:
+    """CPU s per sample of each config ({name: callable(samples)}), run in turn once per round:
+    medians over the rounds and the last outputs."""
+    times = {k: [] for k in configs}
+    outs = {}
+    for _ in range(rounds):
+        for k, fn in configs.items():
+            dt, outs[k] = cpu_per_sample(fn, samples)
+            times[k].append(dt)
+    return {k: statistics.median(v) for k, v in times.items()}, outs
+
+
+def threshold_agreement(a: pd.DataFrame, b: pd.DataFrame) -> tuple[float, float]:
+    same = float((a["status"] == b["status"]).mean())
+    both = ~a["censored"] & ~b["censored"] & (a["status"] != "failed") & (b["status"] != "failed")
+    d = np.abs(a.loc[both, "threshold_speed_rpm"] - b.loc[both, "threshold_speed_rpm"])
+    return same, float(d.max()) if len(d) else 0.0
+
+
+def operating_points(uqspline, ThresholdShortcuts, rig, n: int, rounds: int) -> None:
+    samples = random_samples(n, seed=1)
+    configs = {"all shortcuts": ThresholdShortcuts(), "exhaustive": ThresholdShortcuts(exhaustive=True)}
+    configs.update({f"without {k}": replace(ThresholdShortcuts(), **{k: False}) for k in SHORTCUTS})
+    calls = {k: functools.partial(uqspline.forward, rig, shortcuts=v) for k, v in configs.items()}
+    t, outs = interleaved(calls, samples, rounds)
+    fast, slow = outs["all shortcuts"], outs["exhaustive"]
+    print(f"operating-point samples: {n} random (mu, torque_Nm, clearance_m, sfd_damping_N_s_per_m), {rounds} interleaved rounds, "
+          "CPU time, serial, 1 BLAS thread")
+    print(f"  status counts: {fast['status'].value_counts().to_dict()}")
+    for k in configs:
+        print(f"  {k:30s} {t[k] * 1e3:6.2f} ms per sample  ({outs[k]['evaluations'].mean():5.1f} eigenvalue problems per sample)")
+    gain = t["exhaustive"] - t["all shortcuts"]
+    print(f"  speed-up over the exhaustive search: {t['exhaustive'] / t['all shortcuts']:.2f}x")
+    print("  share of the gain (time lost when the shortcut alone is switched off, over the total gain):")
+    for k in SHORTCUTS:
+        print(f"    {k:20s} {(t[f'without {k}'] - t['all shortcuts']) / gain:6.1%}")
+    same, worst = threshold_agreement(fast, slow)
+    print(f"  shortcuts vs exhaustive: statuses equal {same:.1%}, thresholds differ by at most {worst:.4f} r/min")
+
+
+def accuracy(uqspline, ThresholdShortcuts, rig, n: int) -> None:
+    samples = random_samples(n, seed=2)
+    t = time.process_time()
+    full = uqspline.forward(rig, samples, reduced=False, shortcuts=ThresholdShortcuts(exhaustive=True))
+    t_full = (time.process_time() - t) / n
+    red = uqspline.forward(rig, samples)
+    same, worst = threshold_agreement(full, red)
+    dc = np.abs(full["first_critical_speed_rpm"] - red["first_critical_speed_rpm"]).max()
+    print(f"reduced model with shortcuts vs full-order model (exhaustive, the rig's grid and tolerance), {n} samples:")
+    print(f"  statuses equal {same:.1%}; thresholds differ by at most {worst:.4f} r/min; first critical speed by {dc:.4f} r/min")
+    print(f"  full-order exhaustive cost: {t_full * 1e3:.0f} ms per sample")
+
+
+def structural(uqspline, ThresholdShortcuts, rig, n: int) -> None:
+    rng = np.random.default_rng(4)
+    b1 = rig.data["bearings"]["b1"]["stiffness_N_per_m"]
+    fw = rig.data["couplings"]["output_end"]["face_width_m"]
+    samples = random_samples(n, seed=3).assign(**{
+        "bearings.b1.stiffness_N_per_m": rng.uniform(0.8, 1.2, n) * b1,
+        "couplings.output_end.face_width_m": rng.uniform(0.7, 1.0, n) * fw,
+    })
+    calls = {"all shortcuts": functools.partial(uqspline.forward, rig),
+             "exhaustive": functools.partial(uqspline.forward, rig, shortcuts=ThresholdShortcuts(exhaustive=True))}
+    t, outs = interleaved(calls, samples, 2)
+    print(f"structural samples: {n}, every row a new b1 stiffness and output-end face width (+ mu, T, clearance, SFD damping):")
+    for k in calls:
+        print(f"  {k:30s} {t[k] * 1e3:6.2f} ms per sample  ({outs[k]['status'].value_counts().to_dict()})")
+
+
+def sobol_extrapolation(uqspline, rig, n: int) -> None:
     from uqspline.studies.executors import make_executor
 
-    ex = make_executor("processes", n_workers=workers)
-    try:
-        model = functools.partial(forward, rig)
-        warm = [samples.iloc[:2]] * workers
-        list(ex.map_chunks(model, warm))  # start the workers before timing
-        chunks = [samples.iloc[i:i + 50] for i in range(0, len(samples), 50)]
+    samples = study_samples(n, seed=5)
+    workers = os.cpu_count() or 1
+    model = functools.partial(uqspline.forward, rig)
+    with make_executor("processes", n_workers=workers) as ex:
+        list(ex.map_chunks(model, [samples.iloc[:2]] * workers))  # start the workers before timing
+        chunks = [samples.iloc[i:i + 25] for i in range(0, n, 25)]
         t = time.perf_counter()
         parts = dict(ex.map_chunks(model, chunks))
-        dt = time.perf_counter() - t
-    finally:
-        ex.close()
+        wall = (time.perf_counter() - t) / n
     out = pd.concat([parts[i] for i in range(len(chunks))])
-    return out, dt / len(samples)
+    print(f"Sobol' study inputs ({', '.join(samples.columns)}): {n} uniform samples on {workers} worker processes:")
+    print(f"  {wall * 1e3:.2f} ms wall per sample -> 10^5 runs in {wall * 1e5 / 60:.1f} min (extrapolated; "
+          f"statuses {out['status'].value_counts().to_dict()})")
 
 
 def main(argv=None) -> int:
@@ -66,47 +156,23 @@ def main(argv=None) -> int:
     p.add_argument("--quick", action="store_true")
     p.add_argument("--no-ross", action="store_true")
     args = p.parse_args(argv)
-    n_time, n_acc = (200, 40) if args.quick else (1000, 200)
+    n_op, rounds, n_acc, n_struct, n_sobol = (100, 2, 16, 16, 60) if args.quick else (300, 3, 40, 40, 200)
 
     from threadpoolctl import threadpool_limits
 
     import uqspline
+    from uqspline.physics.model import ThresholdShortcuts
 
+    print(f"before: {load_average()}")
     rig = uqspline.load_rig(RIG)
-    samples = random_samples(n_time, seed=1)
-    uqspline.forward(rig, samples.iloc[:5])  # warm-up (imports, first assembly)
+    uqspline.forward(rig, random_samples(5, seed=0))  # warm-up (imports, first assembly)
+    print(f"reference rig {RIG.relative_to(ROOT)}")
     with threadpool_limits(1):
-        serial, per_serial = time_serial(rig, samples, uqspline.forward)
-    workers = os.cpu_count() or 1
-    parallel, per_parallel = time_parallel(rig, samples, uqspline.forward, workers)
-    num = serial.select_dtypes("number").to_numpy()
-    pnum = parallel.reset_index(drop=True).select_dtypes("number").to_numpy()
-    same = np.nanmax(np.abs(num - pnum) / np.maximum(np.abs(num), 1e-300)) if num.size else 0.0
-    halves = pd.concat([uqspline.forward(rig, samples.iloc[:37]), uqspline.forward(rig, samples.iloc[37:100])])
-    batch_diff = np.nanmax(np.abs(halves.select_dtypes("number").to_numpy() - serial.iloc[:100].select_dtypes("number").to_numpy()))
-    evals = serial["evaluations"].median()
-    print(f"reference rig {RIG.relative_to(ROOT)}, {n_time} random samples (mu, torque_Nm, clearance_m, sfd_damping_N_s_per_m)")
-    print(f"  status counts: {serial['status'].value_counts().to_dict()}")
-    print(f"  time per sample, one core (serial, 1 BLAS thread): {per_serial * 1e3:.2f} ms  (median {evals:.0f} eigenvalue problems per sample)")
-    print(f"  time per sample, all {workers} cores (process pool): {per_parallel * 1e3:.2f} ms")
-    print(f"  serial vs parallel, largest relative difference: {same:.1e}")
-    print(f"  batch 100 vs batches 37 + 63, largest difference: {batch_diff:.1e}")
-
-    acc = random_samples(n_acc, seed=2)
-    fine = rig.with_overrides({"operating.scan_step_rpm": 25.0, "operating.threshold_tolerance_rpm": 0.001})
-    t = time.perf_counter()
-    ref = uqspline.forward(fine, acc, reduced=False)
-    t_ref = (time.perf_counter() - t) / n_acc
-    red = uqspline.forward(rig, acc)
-    agree = (ref["status"] == red["status"]).mean()
-    both = ~ref["censored"] & ~red["censored"]
-    d = np.abs(ref.loc[both, "threshold_speed_rpm"] - red.loc[both, "threshold_speed_rpm"])
-    dc = np.abs(ref["first_critical_speed_rpm"] - red["first_critical_speed_rpm"])
-    print(f"accuracy against the full-order reference (fine 25 r/min scan, 0.001 r/min refinement), {n_acc} samples:")
-    print(f"  status agreement: {agree:.1%};  thresholds compared: {int(both.sum())}")
-    print(f"  threshold difference: worst {d.max():.3f} r/min, median {d.median():.3f} r/min")
-    print(f"  first critical speed difference: worst {dc.max():.4f} r/min")
-    print(f"  full-order reference cost: {t_ref * 1e3:.0f} ms per sample")
+        operating_points(uqspline, ThresholdShortcuts, rig, n_op, rounds)
+        accuracy(uqspline, ThresholdShortcuts, rig, n_acc)
+        structural(uqspline, ThresholdShortcuts, rig, n_struct)
+    sobol_extrapolation(uqspline, rig, n_sobol)
+    print(f"after: {load_average()}")
 
     if not args.no_ross:
         sys.path.insert(0, str(Path(__file__).parent))

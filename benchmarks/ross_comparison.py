@@ -51,7 +51,11 @@ Modelling differences (uqspline against ROSS 2.3):
   mode-shape objects for them; uqspline computes every eigenvalue of the full or reduced state
   matrix at a batch of speeds in one call. ``run_modal`` is ``lru_cache``-d per speed: its cache is
   cleared before every timed ROSS repetition.
-* Timings are medians on one BLAS thread (``threadpoolctl``); model building (uqspline
+* Timings are CPU-time medians (with min–max) of interleaved runs — each round runs uqspline full,
+  uqspline reduced and ROSS once, so a change of the shared machine's load hits all alike — on one
+  BLAS thread (``threadpoolctl``), printed with the load average. The fair ratio is full-order
+  uqspline against ROSS (same finite-element rotor, same grid, same tolerance; the reduced model's
+  threshold differs from the full one by more than the tolerance on this rotor). Model building (uqspline
   ``prepare``, ROSS ``Rotor``) and ROSS's import (about 5 s) are outside the timed searches and
   reported separately.
 """
@@ -348,6 +352,34 @@ def _median_time(fn, repeat: int, before=None):
     return statistics.median(times), out
 
 
+def _interleaved_times(fns: dict, rounds: int) -> dict:
+    """CPU time (one BLAS thread) of each of ``fns`` ({name: (fn, before)}), run in turn once per
+    round so that a change of the machine's load hits every code alike: {name: (median, min,
+    max, last result)}. One untimed warm-up call each."""
+    from threadpoolctl import threadpool_limits
+
+    times = {k: [] for k in fns}
+    last = {}
+    with threadpool_limits(1):
+        for k, (fn, before) in fns.items():
+            if before is not None:
+                before()
+            fn()
+        for _ in range(rounds):
+            for k, (fn, before) in fns.items():
+                if before is not None:
+                    before()
+                t = time.process_time()
+                last[k] = fn()
+                times[k].append(time.process_time() - t)
+    return {k: (statistics.median(v), min(v), max(v), last[k]) for k, v in times.items()}
+
+
+def load_average() -> str:
+    one, five, fifteen = os.getloadavg()
+    return f"load average {one:.2f}, {five:.2f}, {fifteen:.2f} on {os.cpu_count()} cores"
+
+
 # --- the comparison ---------------------------------------------------------------------------
 
 def compare_with_ross(rig_path=RIG, repeat_uqspline: int = 20, repeat_ross: int = 3) -> dict:
@@ -429,10 +461,14 @@ def _compare(rig_path, repeat_uqspline: int, repeat_ross: int) -> dict:
 
     # 3. a 50-speed Campbell diagram
     speeds = np.linspace(lo, hi, CAMPBELL_SPEEDS)
-    out["campbell_time_s_uqspline_full"], _ = _median_time(lambda: undamped_gyroscopic_frequencies(full, speeds), repeat_uqspline)
-    out["campbell_time_s_uqspline_reduced"], _ = _median_time(lambda: undamped_gyroscopic_frequencies(red, speeds), repeat_uqspline)
     with _quiet_fds():
-        out["campbell_time_s_ross"], _ = _median_time(lambda: rotor.run_campbell(speeds), repeat_ross, rotor.run_modal.cache_clear)
+        times = _interleaved_times({
+            "uqspline_full": (lambda: undamped_gyroscopic_frequencies(full, speeds), None),
+            "uqspline_reduced": (lambda: undamped_gyroscopic_frequencies(red, speeds), None),
+            "ross": (lambda: rotor.run_campbell(speeds), rotor.run_modal.cache_clear),
+        }, repeat_ross)
+    for k, (med, tmin, tmax, _) in times.items():
+        out[f"campbell_time_s_{k}"], out[f"campbell_time_spread_s_{k}"] = med, (tmin, tmax)
     out["campbell_time_ratio_full"] = out["campbell_time_s_ross"] / out["campbell_time_s_uqspline_full"]
     out["campbell_time_ratio_reduced"] = out["campbell_time_s_ross"] / out["campbell_time_s_uqspline_reduced"]
 
@@ -455,13 +491,8 @@ def _compare(rig_path, repeat_uqspline: int, repeat_ross: int) -> dict:
     out["threshold_tolerance_rpm"] = tol / RPM
     grid = evaluator(qmodel, qsystems, reduced=True).scan_grid()
     out["threshold_grid_points"] = int(grid.size)
-    for reduced, label in ((False, "full"), (True, "reduced")):
-        ev = evaluator(qmodel, qsystems, reduced=reduced)
-        growth = first_forward_growth(ev)
-        dt, res = _median_time(lambda: find_threshold(growth, grid, xtol_rad_s=tol), repeat_uqspline)
-        out[f"threshold_time_s_uqspline_{label}"] = dt
-        out[f"threshold_speed_rpm_uqspline_{label}"] = res.speed_rad_s / RPM if res.speed_rad_s is not None else None
-        out[f"threshold_evaluations_uqspline_{label}"] = res.evaluations
+    growths = {label: first_forward_growth(evaluator(qmodel, qsystems, reduced=reduced))
+               for reduced, label in ((False, "full"), (True, "reduced"))}
     # The production criterion (all modes, uqspline.physics.model.analyze) for the record.
     from uqspline.physics.model import analyze
 
@@ -472,8 +503,18 @@ def _compare(rig_path, repeat_uqspline: int, repeat_ross: int) -> dict:
         t = time.perf_counter()
         qrotor, _ = ross_rotor(rs, qmodel, q_N_per_m=q, q_node=q_node)
         out["ross_build_with_q_s"] = time.perf_counter() - t
-        dt, (speed, calls) = _median_time(lambda: ross_threshold(qrotor, grid, tol), repeat_ross, qrotor.run_modal.cache_clear)
-    out["threshold_time_s_ross"] = dt
+        times = _interleaved_times({
+            "full": (lambda: find_threshold(growths["full"], grid, xtol_rad_s=tol), None),
+            "reduced": (lambda: find_threshold(growths["reduced"], grid, xtol_rad_s=tol), None),
+            "ross": (lambda: ross_threshold(qrotor, grid, tol), qrotor.run_modal.cache_clear),
+        }, repeat_ross)
+    for label in ("full", "reduced"):
+        med, tmin, tmax, res = times[label]
+        out[f"threshold_time_s_uqspline_{label}"], out[f"threshold_time_spread_s_uqspline_{label}"] = med, (tmin, tmax)
+        out[f"threshold_speed_rpm_uqspline_{label}"] = res.speed_rad_s / RPM if res.speed_rad_s is not None else None
+        out[f"threshold_evaluations_uqspline_{label}"] = res.evaluations
+    dt, tmin, tmax, (speed, calls) = times["ross"]
+    out["threshold_time_s_ross"], out["threshold_time_spread_s_ross"] = dt, (tmin, tmax)
     out["threshold_speed_rpm_ross"] = speed / RPM if speed is not None else None
     out["threshold_evaluations_ross"] = calls
     out["threshold_time_ratio_full"] = dt / out["threshold_time_s_uqspline_full"]
@@ -529,17 +570,38 @@ def print_table(r: dict) -> None:
           "speed with this Q)")
 
 
+def print_fair_ratios(r: dict) -> None:
+    """The headline: full-order uqspline against ROSS (both the full finite-element model, the
+    same rotor, the same grid and tolerance), CPU medians of interleaved runs with their spread."""
+    def spread(key):
+        lo, hi = r[key]
+        return f"{lo * 1e3:.2f}-{hi * 1e3:.2f} ms"
+    print("  fair ratios (full-order uqspline vs ROSS, same rotor, same grid and tolerance; interleaved CPU medians, min-max):")
+    print(f"    Campbell: uqspline {r['campbell_time_s_uqspline_full'] * 1e3:.2f} ms ({spread('campbell_time_spread_s_uqspline_full')}), "
+          f"ROSS {r['campbell_time_s_ross'] * 1e3:.1f} ms ({spread('campbell_time_spread_s_ross')}): "
+          f"{r['campbell_time_ratio_full']:.1f}x")
+    if "threshold_time_s_ross" in r:
+        diff = r.get("threshold_diff_rpm_full")
+        print(f"    threshold: uqspline {r['threshold_time_s_uqspline_full'] * 1e3:.2f} ms ({spread('threshold_time_spread_s_uqspline_full')}), "
+              f"ROSS {r['threshold_time_s_ross'] * 1e3:.1f} ms ({spread('threshold_time_spread_s_ross')}): "
+              f"{r['threshold_time_ratio_full']:.1f}x; thresholds differ by {_fmt(diff, '+.3f')} r/min "
+              f"(tolerance {r['threshold_tolerance_rpm']:g} r/min)")
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description="Compare the rotor without splines with ROSS (bench extra).")
     p.add_argument("rig", nargs="?", default=str(RIG), help="rig TOML file (default: the reference rig)")
-    p.add_argument("--repeat-ross", type=int, default=3, help="timed repetitions of each ROSS analysis")
+    p.add_argument("--repeat-ross", type=int, default=7, help="interleaved timed rounds (each code once per round)")
     args = p.parse_args(argv)
+    print(f"ROSS comparison, before: {load_average()}")
     try:
         result = compare_with_ross(args.rig, repeat_ross=args.repeat_ross)
     except ImportError as exc:
         print(f"ROSS comparison not run: {exc}", file=sys.stderr)
         return 1
     print_table(result)
+    print_fair_ratios(result)
+    print(f"ROSS comparison, after: {load_average()}")
     return 0
 
 

@@ -116,3 +116,16 @@ def test_functions_stay_short():
 def test_no_issue_numbers_or_leftovers_in_code(word):
     hits = [f"{name}" for name, path in _modules().items() if word in path.read_text().lower()]
     assert not hits, f"{word!r} in {hits}"
+
+
+def test_the_store_context_hashes_every_physics_module_the_forward_function_imports():
+    """An edit of any module ``uqspline.forward`` runs must change the store context (no stale
+    rows reused): every ``uqspline.physics`` module it imports is in ``MODEL_MODULES``."""
+    import subprocess
+    import sys
+
+    code = ("import sys, uqspline.forward; from uqspline.studies.runner import MODEL_MODULES; "
+            "print(' '.join(m for m in sorted(sys.modules) if m.startswith('uqspline.physics.') "
+            "and m not in MODEL_MODULES))")
+    missing = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    assert missing == [], missing

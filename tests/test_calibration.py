@@ -125,8 +125,11 @@ def test_clearance_does_not_enter_the_x0_law_but_does_the_clearance_law(rig, con
     cols = {f"couplings.{n}.clearance_m": scale * c for n, c in constants.design_clearances_m.items()}
     x0 = uqspline.forward(rig, pd.DataFrame({"mu": 0.2, "torque_Nm": 0.4844, "sfd_damping_N_s_per_m": 4.3, **cols}))
     assert x0["threshold_speed_rpm"].iloc[0] == pytest.approx(x0["threshold_speed_rpm"].iloc[1], abs=0.1)
-    # clearance law: CL ∝ μT/δ0 (Eq. 26), so halving δ0 doubles the damping the rotor needs
-    law = rig.with_overrides({"model.amplitude_law": "clearance"})
+    # clearance law: CL ∝ μT/δ0 (Eq. 26), so halving δ0 doubles the damping the rotor needs; its
+    # friction is so weak that the rig's small bearing damping alone stabilises it: the paper's
+    # undamped bearings here
+    law = rig.with_overrides({"model.amplitude_law": "clearance",
+                              **{f"bearings.{b}.damping_N_s_per_m": 0.0 for b in ("b2", "b3", "b4")}})
     cl = uqspline.forward(law, pd.DataFrame({"mu": 0.2, "torque_Nm": 0.4844, "sfd_damping_N_s_per_m": 6e-4, **cols}))
     assert list(cl["status"]) == ["ok", "stable_in_range"]
 

@@ -93,8 +93,13 @@ def test_a_bug_exits_1_asking_for_a_report_and_debug_shows_the_traceback(monkeyp
 def test_status_answers_for_every_kind_without_writing(tmp_path, capsys):
     study = _small_risk_study(tmp_path)
     assert cli.main(["status", str(study), "--json"]) == 0
-    assert json.loads(capsys.readouterr().out) == {"planned": None, "done": 0, "failed": 0, "remaining": None}
+    status = json.loads(capsys.readouterr().out)
+    assert {k: status[k] for k in ("planned", "done", "failed", "remaining")} == {
+        "planned": 48, "done": 0, "failed": 0, "remaining": 48}
+    assert [(b["block"], b["planned"]) for b in status["blocks"]] == [("reference", 16), ("map torque", 32)]
     assert not (tmp_path / "out").exists()
-    for name in ("dai2023_risk", "sensitivity", "calibration", "paper_figures", "paper_test_matrix"):
+    for name in ("dai2023_risk", "sensitivity", "calibration", "paper_figures", "paper_test_matrix",
+                 "dai2023_next_test", "sweep_example", "calibration_full"):
         assert cli.main(["status", str(ROOT / "studies" / f"{name}.toml")]) == 0, name
-        assert "done " in capsys.readouterr().out
+        out = capsys.readouterr().out
+        assert "done " in out and "block " in out and " remaining" in out, (name, out)

@@ -128,7 +128,9 @@ def test_sfd_gas_fraction_and_supply_pressure_follow_eqs_73_74(rig):
     p0, p = 101325.0, 101325.0 + 4e5
     beta0 = 0.999
     beta = 1 / (1 + p / p0 * (1 / beta0 - 1))
-    assert c[2] / c[1] == pytest.approx((1 - beta) / (1 - beta0), rel=1e-9)
+    # film = "auto": the unsupplied damper cavitates (pi film), 0.4 MPa floods it (2pi: twice the damping)
+    assert list(out["sfd_flooded"]) == [False, False, True]
+    assert c[2] / c[1] == pytest.approx(2 * (1 - beta) / (1 - beta0), rel=1e-9)
 
 
 def test_reduced_campbell_matches_full_order_low_modes(rig):
@@ -142,3 +144,18 @@ def test_reduced_campbell_matches_full_order_low_modes(rig):
     full = forward_frequencies(sysm.full, speeds)[:, :3]
     red = forward_frequencies(sysm.reduced, speeds)[:, :3]
     assert np.allclose(red, full, rtol=2e-3)
+
+
+def test_a_sample_of_absurd_magnitude_fails_alone_with_a_message(tmp_path):
+    """With the plausibility checks off, a bearing of 1e300 N/m or a clearance of 1e154 m reaches
+    the eigenvalue solve: the sanity check after it marks that sample ``failed`` with a message
+    naming the magnitude, and the other samples of the batch are unaffected."""
+    text = RIG.read_text().replace('name = "dai2023"', 'name = "dai2023"\nplausibility_checks = false')
+    path = tmp_path / "rig.toml"
+    path.write_text(text)
+    rig = uqspline.load_rig(path)
+    for column, bad, good in (("bearings.b2.stiffness_N_per_m", 1e300, 1e6), ("clearance_m", 1e154, 5e-5)):
+        out = uqspline.forward(rig, pd.DataFrame({column: [good, bad, good]}))
+        assert list(out["status"][[0, 2]]) == ["ok", "ok"], column
+        assert out["status"][1] == "failed" and "absurd magnitude" in out["message"][1], out["message"][1]
+        assert np.isnan(out["growth_rate_at_operating_1_per_s"][1])

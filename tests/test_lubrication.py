@@ -33,6 +33,8 @@ def test_defaults_are_the_fig16_ends_stated_in_the_paper():
 
 @pytest.mark.parametrize("decay", [0.05, 0.3, 0.5, 2.0, 50.0, math.inf])
 def test_dry_and_fully_lubricated_ends_are_reproduced_for_every_decay_flow(decay):
+    """By construction of the rescaled law: whatever the decay flow, no oil gives exactly the dry
+    μ = 0.8 and the full flow (1.5 L/min) exactly the lubricated μ = 0.2 of Fig. 16."""
     flows = _tested_flows()  # 0, 0.5, 1, 1.5 L/min (§5)
     mu = friction_from_oil_flow([flows[0], flows[-1]], decay)
     assert (mu[0], mu[1]) == (0.8, 0.2)  # exactly

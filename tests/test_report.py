@@ -125,6 +125,7 @@ def test_numbers_on_page_equal_the_csv(written_report):
     tables = parse(index).tables
     assert list(tables) == ["table-1"]
     meta = tables["table-1"]
+    assert meta["csv"] == "p-unstable-per-speed.csv"
     csv = pd.read_csv(folder / meta["csv"])
     cells = meta["cells"]
     assert len(cells) == csv.size
@@ -148,7 +149,7 @@ def test_summary_markdown_references_files_beside_it(written_report):
     for name in ("figure-1.png", "figure-2.png"):
         assert f"]({name})" in md
         assert (folder / name).read_bytes().startswith(PNG_SIGNATURE)
-    assert "(table-1.csv)" in md and "| speed\\_rpm |" in md
+    assert "(p-unstable-per-speed.csv)" in md and "| speed\\_rpm |" in md
     assert "> **Warning:** Speeds above 6000 r/min" in md
     assert "\\<script\\>" in md  # escaped in Markdown too
     assert not list(folder.glob(".*.tmp"))
@@ -176,7 +177,7 @@ def test_table_formats_speeds_without_exponent_and_per_column(tmp_path):
 
     assert texts("table-1") == ["3000", "0.0001235", "12000", "0.5"]
     assert texts("table-2") == ["3000", "1.23e-04", "12000", "5.00e-01"]
-    header = (tmp_path / "table-3.csv").read_text().splitlines()[0]
+    header = (tmp_path / "a-pivoted-map-keeps-its-index-as-a-column.csv").read_text().splitlines()[0]
     assert header == "torque_Nm,3000.0,12000.0"
 
 
@@ -394,3 +395,22 @@ def test_speed_plot_draws_the_target():
     fig = plotting.plot_p_unstable_vs_speed(table, max_operating_speed_rpm=3700.0, log_scale=True, target=1e-3)
     (target,) = [line for line in fig.axes[0].lines if line.get_label() == "target 0.001"]
     assert target.get_ydata()[0] == 1e-3
+
+
+def test_table_csvs_are_named_by_their_captions_unique_and_linked(tmp_path):
+    report = Report("names")
+    for caption in ("Key results", "Key results", "Posterior of μ × γ in 90 % intervals", "¿?"):
+        report.add_table(pd.DataFrame({"p": [0.5]}), caption)
+    report.add_table(pd.DataFrame({"p": [0.5]}), "a long caption that is not the file name", name="Drivers")
+    report.write(tmp_path)
+    names = ["key-results.csv", "key-results-2.csv", "posterior-of-mu-x-gamma-in-90-pct-intervals.csv", "table.csv",
+             "drivers.csv"]
+    assert sorted(p.name for p in tmp_path.glob("*.csv")) == sorted(names)
+    tables = parse(tmp_path / "index.html").tables
+    assert [t["csv"] for t in tables.values()] == names
+    html_text = (tmp_path / "index.html").read_text(encoding="utf-8")
+    md = (tmp_path / "summary.md").read_text(encoding="utf-8")
+    for name in names:
+        assert f'<a href="{name}">{name}</a>' in html_text and f"([CSV]({name}))" in md
+        assert name.isascii() and len(name) <= 64
+    assert not list(tmp_path.glob("table-*.csv"))

@@ -90,3 +90,68 @@ def test_the_pair_plot_marks_the_divergent_transitions():
     (ax,) = plot_pair_divergences(idata).axes
     marked = [line for line in ax.lines if line.get_color() == "red"]
     assert len(marked) == 1 and len(marked[0].get_xdata()) == 7
+
+
+def test_the_page_opens_with_the_verdict_of_the_main_run_and_keeps_the_long_tables_in_the_appendix(tables):
+    page = _section(*tables).replace("\\", "")
+    assert page.index("## Verdict") < page.index("## Contents") < page.index("What the data identify (")
+    verdict = page[page.index("## Verdict"):page.index("## Contents")]
+    summary = pd.read_csv(TABLES / "posterior_summary.csv").query("run == 'nuts_surrogate'").set_index("parameter")
+    for name, label in (("mu", "friction coefficient μ"), ("clearance_scale", "clearance / design value"),
+                        ("sfd_gas_fraction", "SFD gas fraction β0")):
+        line = next(x for x in verdict.splitlines() if x.startswith(f"- **{label}, nuts_surrogate:**"))
+        assert "90 % interval" in line and "prior" in line
+        digits = {"sfd_gas_fraction": ".5f", "clearance_scale": ".3f"}[name] if name != "mu" else ".3g"
+        assert f"median {format(summary.loc[name, 'median'], digits)}" in line
+    assert "identified: SFD gas fraction β0" in verdict and "**Recommended action:**" in verdict
+    appendix = page.index("## Appendix: the long tables")
+    assert page.index("Posterior summaries (90 % equal-tailed intervals)") > appendix
+    assert page.index("Posterior predictive check per test") > appendix
+
+
+def test_an_unconverged_main_run_turns_the_action_into_rerun(tables):
+    diagnostics, comparison = tables
+    bad = diagnostics.assign(max_r_hat=np.where(diagnostics.run == "nuts_surrogate", 1.2, 1.001))
+    verdict = _section(bad, comparison).replace("\\", "").split("## Contents")[0]
+    assert "Do not use the posterior of nuts_surrogate yet (max R-hat 1.2000 > 1.01" in verdict
+
+
+def test_failed_model_runs_and_a_surrogate_off_at_the_posterior_get_warnings():
+    from types import SimpleNamespace
+
+    from uqspline.report.sections.calibration_verdict import add_model_warnings
+
+    report = Report("Calibration")
+    diagnostics = pd.DataFrame([{"run": "smc_model_X0", "max_r_hat": 1.0, "min_ess_bulk": 900.0, "divergences": 0,
+                                 "failed_runs": 3}])
+    surrogate = SimpleNamespace(validation={"rmse_rpm": 10.0, "failed": 2})
+    add_model_warnings(report, diagnostics, surrogate, {"rmse_rpm": 40.0})
+    warnings = [line for line in report.markdown().replace("\\", "").splitlines() if line.startswith("> **Warning:**")]
+    assert len(warnings) == 3
+    assert "smc_model_X0: 3 model runs failed" in warnings[0] and "2 full-model runs" in warnings[1]
+    assert "RMSE 40.0 r/min against 10.0 r/min" in warnings[2]
+    quiet = Report("Calibration")
+    add_model_warnings(quiet, diagnostics.assign(failed_runs=0), SimpleNamespace(validation={"rmse_rpm": 10.0}),
+                       {"rmse_rpm": 12.0})
+    assert "Warning" not in quiet.markdown()
+
+
+def test_ppc_uses_arviz_when_the_idata_has_the_groups_and_the_table_otherwise():
+    import arviz as az
+
+    from uqspline.report.sections.calibration import group, plot_ppc, with_posterior_predictive
+
+    rng = np.random.default_rng(2)
+    idata = az.from_dict(posterior={"mu": rng.normal(0.2, 0.01, (2, 50))},
+                         observed_data={"threshold_rpm": np.array([3681.0, 3519.0, 6000.0])},
+                         dims={"threshold_rpm": ["test"]}, coords={"test": ["a", "b", "c"]})
+    table = pd.DataFrame({"run": "r", "test_id": ["a", "b", "c"], "observed_rpm": [3681.0, 3519.0, np.nan],
+                          "replicate_q05_rpm": [3400.0, 3300.0, 6000.0], "replicate_median_rpm": [3650.0, 3500.0, 6000.0],
+                          "replicate_q95_rpm": [3900.0, 3700.0, 6000.0]})
+    (ax,) = plot_ppc(idata, table, "r").axes
+    assert ax.get_title() == "Posterior predictive check, r" and len(ax.containers) == 1  # the error bars
+    assert not with_posterior_predictive(idata, rng.normal(3600, 100, (99, 3)))  # wrong shape: nothing added
+    assert with_posterior_predictive(idata, rng.normal(3600, 100, (100, 3)))
+    assert group(idata, "posterior_predictive")["threshold_rpm"].shape == (2, 50, 3)
+    (ax,) = plot_ppc(idata, table, "r").axes
+    assert ax.get_title() == "ArviZ posterior predictive check, r" and len(ax.lines) > 100

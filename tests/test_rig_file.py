@@ -107,6 +107,8 @@ def test_cli_bad_set_exits_2(capsys):
 
 
 def test_cli_json_keys_and_values(capsys):
+    """`analyze --json` prints the main outputs: the (tuned) first critical speed 3268 r/min, a
+    threshold above it with 2 N·s/m of SFD damping, and γ = μT/0.48."""
     assert main(["analyze", str(RIG), "--json", "--set", "sfd_damping_N_s_per_m=2", "--set", "torque_Nm=0.4844"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert {"first_critical_speed_rpm", "threshold_speed_rpm", "friction_torque_ratio", "status"} <= set(out)

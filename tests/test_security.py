@@ -245,7 +245,9 @@ def test_a_read_only_tree_is_one_message_and_status_still_reads_it(tmp_path, cap
     with _study_that_ran(tmp_path / "ro", "20m", 3, capsys) as (root, study):
         subprocess.run(["mount", "-o", "remount,ro", str(root)], check=True)
         assert cli.main(["status", str(study), "--json"]) == 0
-        assert json.loads(capsys.readouterr().out) == {"planned": 3, "done": 3, "failed": 0, "remaining": 0}
+        status = json.loads(capsys.readouterr().out)
+        assert {k: status[k] for k in ("planned", "done", "failed", "remaining")} == {
+            "planned": 3, "done": 3, "failed": 0, "remaining": 0}
         study_more = study.read_text().replace("n = 3", "n = 5")
         subprocess.run(["mount", "-o", "remount,rw", str(root)], check=True)
         study.write_text(study_more)

@@ -84,7 +84,7 @@ def tiny(tmp_path_factory):
 def test_written_tables_agree_with_returned_results(tiny):
     out = tiny.out_dir
     for name in tiny.files:
-        assert (out / name).is_file(), name
+        assert (out / name).is_dir() if name.endswith("/") else (out / name).is_file(), name
     table = pd.read_csv(out / "sobol_indices.csv")
     for name, result in tiny.sobol.items():
         got = table[table.output == name].set_index("parameter")[["S1", "S1_conf", "ST", "ST_conf"]]
@@ -307,3 +307,20 @@ def test_pawn_noise_level_is_the_ks_critical_value():
     # Two-sample KS at 95 %: c = 1.358 for the asymptotic distribution.
     assert ss.pawn_noise_level(1000, 10) == pytest.approx(1.358 * math.sqrt(1 / 100 + 1 / 1000), rel=1e-3)
     assert scipy.stats.kstwobign.isf(0.05) == pytest.approx(1.358, rel=1e-3)
+
+
+def test_status_counts_each_design_of_the_study_as_a_block(tiny, tmp_path):
+    from uqspline.studies import study_status
+
+    config = tiny_config()
+    before = study_status(study_file({**config, "study": {**config["study"], "output": str(tmp_path / "none")}},
+                                     tmp_path))
+    blocks = [(b["block"], b["planned"], b["done"]) for b in before["blocks"]]
+    assert blocks == [("saltelli", 48, 0), ("morris", 20, 0), ("design", 40, 0), ("validation", 24, 0)]
+    path = study_file({**config, "study": {**config["study"], "output": str(tiny.out_dir)}}, tmp_path)
+    after = study_status(path)
+    runs = tiny.runs.set_index("stage")
+    for b in after["blocks"]:
+        assert b["done"] + b["failed"] == runs.loc[b["block"], "distinct"] == b["planned"], b
+        assert b["remaining"] == 0
+    assert after["remaining"] == 0

@@ -115,6 +115,8 @@ def test_damping_broadcasts_over_sampled_viscosity_and_clearance():
 # ------------------------------------------------------------------------------------ viscosity
 @pytest.mark.parametrize("oil", [ISO_VG32_TURBINE_OIL, MIL_PRF_23699_OIL])
 def test_viscosity_reproduces_both_reference_points(oil):
+    """Consistency check: the Walther line is defined by the oil's two reference points, so it
+    must return their viscosities (to 1e-10); the next test checks the law between and beyond."""
     nu = kinematic_viscosity_from_temperature([oil.temperature_1_C, oil.temperature_2_C], oil)
     np.testing.assert_allclose(
         nu, [oil.kinematic_viscosity_1_mm2_s * 1e-6, oil.kinematic_viscosity_2_mm2_s * 1e-6],

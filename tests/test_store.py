@@ -118,6 +118,17 @@ def test_nan_result_of_a_non_failed_row_is_refused_and_nothing_is_stored(store):
     assert store.counts(CONTEXT).total == 0  # the good row 0 was not committed either
 
 
+def test_an_output_that_does_not_apply_may_be_nan_in_an_ok_row_and_no_other(store):
+    """The X0 law's implied values are NaN under the clearance law: storable in an ``ok`` row,
+    read back as NaN; a NaN in any other output of the same row is still refused."""
+    samples = pd.DataFrame({"x": [1.0]})
+    store.put(CONTEXT, samples, _ok(y=[1.0], x0_amplitude_m_a=[math.nan]))
+    found, _ = store.lookup(CONTEXT, samples)
+    assert math.isnan(found["x0_amplitude_m_a"].iloc[0]) and found["y"].iloc[0] == 1.0
+    with pytest.raises(ValueError, match=r"missing value .* 'y' for status 'ok'"):
+        store.put(CONTEXT, pd.DataFrame({"x": [2.0]}), _ok(y=[math.nan], x0_amplitude_m_a=[math.nan]))
+
+
 def test_failed_row_may_hold_nan_and_reads_back_as_nan(store):
     samples = pd.DataFrame({"x": [1.0]})
     store.put(CONTEXT, samples, pd.DataFrame({"y": [math.nan], "status": ["failed"], "message": ["no root"]}))

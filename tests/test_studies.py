@@ -151,6 +151,18 @@ def test_the_store_context_changes_with_the_rig_overrides_and_the_settings(tmp_p
     assert json.loads(evaluation_context(base))["rig_sha256"] == load_rig(RIG).content_hash()
 
 
+def test_integer_overrides_reach_the_rig_as_integers(tmp_path):
+    """``"couplings.output_end.teeth" = 20`` and ``"model.reduced_modes" = 6`` in [overrides] are
+    integer fields of the rig: they stay integers (a float 20.0 is refused by the rig file) and
+    change the model the study runs."""
+    extra = '[overrides]\n"couplings.output_end.teeth" = 20\n"model.reduced_modes" = 6\n'
+    study = load_study(write_study(tmp_path, study_text(extra=extra)))
+    assert study.rig.get("couplings.output_end.teeth") == 20 and isinstance(study.rig.get("couplings.output_end.teeth"), int)
+    assert study.rig.get("model.reduced_modes") == 6
+    from uqspline.physics.model import build_model
+    assert build_model(study.rig).couplings[1].teeth == 20
+
+
 def test_oil_flow_is_mapped_to_mu_and_both_are_recorded(tmp_path):
     inputs = (
         "[inputs.oil_flow_decay_L_per_min]\ndistribution = \"uniform\"\nlower = 0.2\nupper = 1.0\n\n"
@@ -233,7 +245,11 @@ def test_a_killed_run_resumes_to_exactly_the_planned_evaluations_and_the_uninter
     assert 40 <= partial < n, "the run was not killed mid-way"
     assert partial % chunk == 0, "only whole chunks are stored"
     assert json.loads((tmp_path / "out_killed" / "manifest.json").read_text())["state"] == "running"
-    assert study_status(killed) == {"planned": n, "done": partial, "failed": 0, "remaining": n - partial}
+    status = study_status(killed)
+    assert status["blocks"] == [{"block": "design", "planned": n, "done": partial, "failed": 0,
+                                 "remaining": n - partial, "unit": "evaluations"}]
+    assert {k: v for k, v in status.items() if k != "blocks"} == {"planned": n, "done": partial, "failed": 0,
+                                                                   "remaining": n - partial}
 
     assert cli.main(["run", str(killed), "--quiet", "--executor", "serial"]) == 0
     assert json.loads((tmp_path / "out_killed" / "manifest.json").read_text())["state"] == "complete"
@@ -287,23 +303,28 @@ def test_two_concurrent_runs_of_one_study_leave_one_sound_store(tmp_path):
     with sqlite3.connect(store) as db:
         assert db.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
         assert db.execute("SELECT COUNT(*), COUNT(DISTINCT key) FROM evaluations").fetchone() == (n, n)
-    assert study_status(path) == {"planned": n, "done": n, "failed": 0, "remaining": 0}
+    assert {k: v for k, v in study_status(path).items() if k != "blocks"} == {"planned": n, "done": n, "failed": 0,
+                                                                               "remaining": 0}
     reference = write_study(tmp_path, study_text(name="alone", n=n))
     run_study(reference, quiet=True)
     pd.testing.assert_frame_equal(results_of(tmp_path / "out_shared"), results_of(tmp_path / "out_alone"),
                                   check_exact=True)
 
 
-def test_status_json_has_the_four_keys_and_writes_nothing_before_a_run(tmp_path, capsys):
+def test_status_json_has_the_four_keys_and_its_blocks_and_writes_nothing_before_a_run(tmp_path, capsys):
     path = write_study(tmp_path, study_text(n=6))
     assert cli.main(["status", str(path), "--json"]) == 0
     before = json.loads(capsys.readouterr().out)
-    assert before == {"planned": 6, "done": 0, "failed": 0, "remaining": 6}
+    block = {"block": "design", "unit": "evaluations"}
+    assert before == {"planned": 6, "done": 0, "failed": 0, "remaining": 6,
+                      "blocks": [{**block, "planned": 6, "done": 0, "failed": 0, "remaining": 6}]}
     assert not (tmp_path / "out_small").exists()
     run_study(path, quiet=True)
     capsys.readouterr()
     assert cli.main(["status", str(path), "--json"]) == 0
-    assert json.loads(capsys.readouterr().out) == {"planned": 6, "done": 6, "failed": 0, "remaining": 0}
+    assert json.loads(capsys.readouterr().out) == {"planned": 6, "done": 6, "failed": 0, "remaining": 0,
+                                                   "blocks": [{**block, "planned": 6, "done": 6, "failed": 0,
+                                                               "remaining": 0}]}
 
 
 # --------------------------------------------------------------------------------------------

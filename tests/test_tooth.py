@@ -129,6 +129,8 @@ def test_external_and_internal_tooth_have_half_pitch_thickness_at_pitch_circle(t
 
 
 def test_spline_geometry_radii():
+    """Pitch, base, tip and root radii of an external spline and its mating internal spline
+    (module m, 30 deg default pressure angle, addendum 0.5 m, dedendum 0.75 m)."""
     g = SplineGeometry(teeth=20, module_m=2e-3, face_width_m=10e-3)
     assert g.pitch_radius_m == pytest.approx(20e-3)
     assert g.base_radius_m == pytest.approx(20e-3 * math.cos(math.radians(30.0)))
@@ -138,6 +140,7 @@ def test_spline_geometry_radii():
 
 
 def test_equivalent_modulus_plane_strain_for_wide_and_plane_stress_for_narrow_teeth():
+    """plane = "auto" takes E / (1 - nu^2) for a tooth wider than high and E for a narrow one."""
     wide = SplineGeometry(teeth=20, module_m=1e-3, face_width_m=20e-3)  # b / h = 16
     narrow = SplineGeometry(teeth=20, module_m=1e-3, face_width_m=2e-3)  # b / h = 1.6
     assert wide.equivalent_modulus_Pa == pytest.approx(STEEL_E_PA / (1 - STEEL_NU**2))
@@ -183,6 +186,7 @@ def test_sainsot_root_coefficient_stays_in_its_published_range():
     ],
 )
 def test_bad_geometry_is_rejected_with_field_and_value(changes, message):
+    """Each invalid geometry raises ValueError naming the field and the value."""
     fields = dict(teeth=20, module_m=1e-3, face_width_m=10e-3) | changes
     with pytest.raises(ValueError) as info:
         SplineGeometry(**fields)
@@ -190,6 +194,7 @@ def test_bad_geometry_is_rejected_with_field_and_value(changes, message):
 
 
 def test_load_point_off_the_flank_is_rejected():
+    """A load radius or height outside the tooth flank raises ValueError."""
     g = SplineGeometry(teeth=20, module_m=1e-3, face_width_m=10e-3)
     with pytest.raises(ValueError, match="load_radius_m must lie on the flank"):
         tooth_compliance(g, load_radius_m=0.5)
@@ -198,6 +203,7 @@ def test_load_point_off_the_flank_is_rejected():
 
 
 def test_tooth_pair_must_mesh():
+    """A tooth pair of different tooth counts, or of two external splines, is refused."""
     ext = SplineGeometry(teeth=20, module_m=1e-3, face_width_m=10e-3)
     other = SplineGeometry(teeth=21, module_m=1e-3, face_width_m=10e-3, kind="internal")
     with pytest.raises(ValueError, match="internal.teeth=21 does not mesh"):
@@ -221,26 +227,56 @@ REFERENCE_GEOMETRY = {
 }
 
 
-@pytest.mark.parametrize("end", ["turbine", "output"])
-def test_table1_stiffness_reproduced_from_reference_geometry(end):
+# How close the reconstructed geometry comes to Table 1 (data/rigs/dai2023.toml [assumptions]:
+# KL, KA within 1.3 % at the turbine end and 0.1 % at the output end). One tooth more or fewer
+# moves KL and KA by 3.5 % or more, so these tolerances tell the tooth count apart.
+TABLE1_TOLERANCE = {"turbine": 0.013, "output": 0.001}
+
+
+def _reference_coupling_stiffness(end, teeth=None):
+    """KL (Eq. 15) and KA (Eq. 21) of one semi-coupling of the reference geometry."""
     spec = REFERENCE_GEOMETRY[end]
     external = SplineGeometry(
-        teeth=spec["teeth"], module_m=spec["module_m"], face_width_m=spec["face_width_m"],
-        pressure_angle_rad=math.radians(30.0), addendum_coeff=0.5, dedendum_coeff=0.75,
-        youngs_modulus_Pa=STEEL_E_PA, poisson_ratio=STEEL_NU, plane="strain",
+        teeth=spec["teeth"] if teeth is None else teeth, module_m=spec["module_m"],
+        face_width_m=spec["face_width_m"], pressure_angle_rad=math.radians(30.0), addendum_coeff=0.5,
+        dedendum_coeff=0.75, youngs_modulus_Pa=STEEL_E_PA, poisson_ratio=STEEL_NU, plane="strain",
     )
     internal = mating_internal_spline(external, rim_radius_m=spec["sleeve_outer_radius_m"])
     k = tooth_pair_stiffness(external, internal)
     n, b = external.teeth, external.face_width_m
-    lateral = n * k / 2  # Eq. 15
-    angular = b**2 * n * k / 24  # Eq. 21
-    assert lateral == pytest.approx(TABLE1[end]["lateral_N_m"], rel=0.05)
-    assert angular == pytest.approx(TABLE1[end]["angular_Nm_rad"], rel=0.05)
+    return external, n * k / 2, b**2 * n * k / 24
+
+
+def _matches_table1(end, lateral, angular):
+    tol = TABLE1_TOLERANCE[end]
+    return (lateral == pytest.approx(TABLE1[end]["lateral_N_m"], rel=tol)
+            and angular == pytest.approx(TABLE1[end]["angular_Nm_rad"], rel=tol))
+
+
+@pytest.mark.parametrize("end", ["turbine", "output"])
+def test_table1_stiffness_reproduced_from_reference_geometry(end):
+    """Consistency check of the reconstruction: the paper gives no spline geometry, so the tooth
+    counts (18, 28), module and profile were chosen to give Table 1's KL and KA (b from KA/KL).
+    This checks that Eqs. 1-9, 15 and 21 give them within the documented 1.3 % (turbine end) /
+    0.1 % (output end); the next test shows the check tells one tooth from the next."""
+    external, lateral, angular = _reference_coupling_stiffness(end)
+    assert _matches_table1(end, lateral, angular)
     assert 20e-3 <= external.pitch_radius_m <= 40e-3
 
 
+@pytest.mark.parametrize("end", ["turbine", "output"])
+@pytest.mark.parametrize("extra_teeth", [-1, 1])
+def test_table1_stiffness_check_rejects_one_tooth_more_or_fewer(end, extra_teeth):
+    """The Table 1 check can fail: with one tooth more or fewer (17/19, 27/29 instead of 18, 28)
+    KL and KA fall outside the tolerance."""
+    teeth = REFERENCE_GEOMETRY[end]["teeth"] + extra_teeth
+    _, lateral, angular = _reference_coupling_stiffness(end, teeth)
+    assert not _matches_table1(end, lateral, angular)
+
+
 def test_table1_face_widths_follow_from_angular_over_lateral_stiffness():
-    """KA / KL = b^2 / 12 (Eqs. 15, 21) gives b = 38.0 mm and 17.0 mm."""
+    """Consistency check: the face widths were chosen from Table 1's KA / KL = b^2 / 12 (Eqs. 15,
+    21); this checks they are 38.0 mm and 17.0 mm to 0.1 %."""
     for end, spec in REFERENCE_GEOMETRY.items():
         b = math.sqrt(12 * TABLE1[end]["angular_Nm_rad"] / TABLE1[end]["lateral_N_m"])
         assert b == pytest.approx(spec["face_width_m"], rel=1e-3)

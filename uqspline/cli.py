@@ -72,7 +72,8 @@ def _analyze_rig(args) -> int:
     if args.json:
         print(json.dumps({k: info[k] for k in ("first_critical_speed_rpm", "threshold_speed_rpm", "friction_torque_ratio",
                                                 "status", "whirl_ratio", "stability_margin_log_dec",
-                                                "friction_torque_ratio_per_coupling", "locked")}, indent=2))
+                                                "first_forward_log_dec", "friction_torque_ratio_per_coupling", "locked",
+                                                "x0_implied_eccentricity_m", "x0_amplitude_m")}, indent=2))
     else:
         th = info["threshold_speed_rpm"]
         lo, hi = info["speed_range_rpm"]
@@ -82,9 +83,14 @@ def _analyze_rig(args) -> int:
             ("threshold speed", f"{th:.1f} r/min" if th is not None else f"stable in range ({lo:.0f}-{hi:.0f} r/min)"),
             ("whirl ratio", f"{info['whirl_ratio']:.3f}" if info["whirl_ratio"] is not None else "-"),
             ("friction torque ratio", ", ".join(f"{k} {v:.3f}" for k, v in info["friction_torque_ratio_per_coupling"].items())),
-            ("log dec at max operating", f"{info['stability_margin_log_dec']:.4g}"),
+            ("stability margin at max operating (smallest log dec, every mode)", f"{info['stability_margin_log_dec']:.4g}"),
+            ("log dec of the first forward mode there", f"{info['first_forward_log_dec']:.4g}"),
             ("status", info["status"]),
         ]
+        implied = {k: v for k, v in info["x0_implied_eccentricity_m"].items() if v == v}
+        if implied:
+            rows.append(("empirical X0 law implies", "; ".join(
+                f"{k}: eccentricity {v * 1e3:.3g} mm, X0 {info['x0_amplitude_m'][k] * 1e9:.3g} nm" for k, v in implied.items())))
         w = max(len(k) for k, _ in rows)
         for k, v in rows:
             print(f"{k:<{w}}  {v}")
@@ -139,11 +145,20 @@ def _status(args) -> int:
     status = study_status(args.study)
     if args.json:
         print(json.dumps(status))
-    elif status["planned"] is None:
+        return 0
+    totals = {k: v for k, v in status.items() if k != "blocks"}
+    if status["planned"] is None:
         print(f"done {status['done']} failed {status['failed']} (this kind decides its runs as it goes: no planned "
               "count)")
     else:
-        print(" ".join(f"{k} {v}" for k, v in status.items()))
+        print(" ".join(f"{k} {v}" for k, v in totals.items()))
+    blocks = status.get("blocks") or []
+    if blocks:
+        width = max(len(b["block"]) for b in blocks)
+        print(f"{'block':<{width}}  {'planned':>8} {'done':>8} {'failed':>8} {'remaining':>9}")
+        for b in blocks:
+            unit = "" if b["unit"] == "evaluations" else f"  ({b['unit']})"
+            print(f"{b['block']:<{width}}  {b['planned']:>8} {b['done']:>8} {b['failed']:>8} {b['remaining']:>9}{unit}")
     return 0
 
 

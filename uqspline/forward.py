@@ -15,7 +15,11 @@ path of any number in the rig file (``bearings.b1.stiffness_N_per_m``,
 Samples that change only the operating point (μ, T, clearances, the SFD, cross-coupled
 stiffness Q) share the assembled and reduced matrices; samples that change the structure
 (stiffness, geometry, masses, model form) are grouped by their structural values and each group
-is assembled once. Everything is vectorised over the samples of a group.
+is assembled once; a plain numeric field is checked by itself (``uqspline.rig.check_field``)
+instead of copying and revalidating the whole rig, and the tooth-pair stiffness is kept per
+geometry for the call. Everything is vectorised over the samples of a group. The threshold
+search skips what is provably stable (``docs/evaluation.md``, "What the threshold search
+skips"; ``shortcuts=ThresholdShortcuts(exhaustive=True)`` for the plain search).
 
 Output columns (SI, speeds in r/min as the names say):
 
@@ -25,11 +29,16 @@ Output columns (SI, speeds in r/min as the names say):
     lowest speed of the range where an eigenvalue's real part turns positive; when there is
     none (``censored`` True) the value is the upper end of the range.
 ``stability_margin``
-    the logarithmic decrement of the first forward whirl mode (the one the spline friction
-    destabilises) at the operating speed; negative = unstable there. The smooth quantity for
-    surrogates and Sobol indices.
+    the smallest logarithmic decrement over every mode at the operating speed — forward and
+    backward, whirling up to twice the top of the analysed range, and any growing mode
+    (:func:`uqspline.physics.model.stability_margin`); negative exactly when the growth rate
+    there is positive. The piecewise-smooth quantity for surrogates and Sobol indices.
+``first_forward_log_decrement``
+    the logarithmic decrement of the first forward whirl mode at the operating speed (the mode
+    the spline friction destabilises on the reference rig; another mode may go first on
+    another rotor, which ``stability_margin`` watches).
 ``min_log_decrement``
-    the smallest logarithmic decrement over all modes at the operating speed (an undamped mode
+    the smallest −2π Re λ/|Im λ| over all modes at the operating speed (an undamped mode
     anywhere in the rotor pins it at 0).
 ``growth_rate_at_operating_1_per_s``
     the largest real part at the operating speed.
@@ -40,8 +49,14 @@ Output columns (SI, speeds in r/min as the names say):
     γ = μT / slip threshold (§3.3), at the threshold speed (or at the critical speed).
 ``locked``
     every coupling sticks (γ ≥ 1) at that speed.
-``sfd_damping_N_s_per_m``
-    the SFD damping the sample ran with.
+``x0_implied_eccentricity_m_<coupling>``, ``x0_amplitude_m_<coupling>``
+    what the empirical X0 amplitude law implies at the threshold speed (at the operating speed
+    when there is none): the relative eccentricity of the spline halves that makes Eq. 72's
+    limit the slip threshold, and the relative amplitude X0 of Eq. 71
+    (:func:`uqspline.physics.spline.x0_implied_state`); NaN when the law does not apply.
+``sfd_damping_N_s_per_m``, ``sfd_flooded``
+    the SFD damping the sample ran with, and whether its film was full (2π) rather than
+    cavitated (π) (``film = "auto"``: supply pressure against the peak dynamic pressure).
 ``status``, ``message``
     ``ok`` (threshold found), ``stable_in_range``, ``locked`` (stable because every coupling
     sticks over the whole range), ``failed`` (``message`` says why; its numbers are NaN).
@@ -57,16 +72,26 @@ import numpy as np
 import pandas as pd
 
 from uqspline.physics.model import (
-    OperatingPoint, OperatingPoints, RigModel, analyze_batch, build_model, make_evaluator, prepare_systems,
+    OperatingPoint, OperatingPoints, RigModel, ThresholdShortcuts, analyze_batch, build_model, make_evaluator, prepare_systems,
     rad_s_to_rpm,
 )
 from uqspline.util.blas import single_blas_thread
-from uqspline.rig import Rig, RigError, check_field, expand_name, load_rig
+from uqspline.rig import SHORT_NAMES, Rig, RigError, check_field, expand_name, load_rig
 
 #: The values of the ``status`` output column: the contract every consumer of :func:`forward`
 #: (the store, the UQ layer) checks against. ``stable_in_range`` and ``locked`` are censored.
 STATUSES = ("ok", "stable_in_range", "locked", "failed")
 FAILED = "failed"
+
+#: Outputs that may be missing (NaN) in a row that did not fail: they do not apply to every rig
+#: or model form (the X0 law's implied values under another law; the first forward mode's log
+#: decrement when no forward mode is underdamped). Every other output is a number unless failed.
+NOT_APPLICABLE_OUTPUTS = ("x0_implied_eccentricity_m_", "x0_amplitude_m_", "first_forward_log_decrement")
+
+
+def may_be_missing(column: str) -> bool:
+    """True for an output column of :data:`NOT_APPLICABLE_OUTPUTS` (a name or a per-coupling prefix)."""
+    return column.startswith(NOT_APPLICABLE_OUTPUTS)
 
 # Dotted paths whose change does not need a new assembly (they enter the operating point).
 _FAST_EXACT = {
@@ -74,6 +99,9 @@ _FAST_EXACT = {
     "sfd.reference_gas_fraction", "sfd.damping_N_s_per_m",
 }
 BATCH = 64  # samples per batched eigenvalue call (memory: 64 × grid × (2n)² complex)
+# forward already runs with one BLAS thread: call the analysis without re-entering the limit
+# (threadpoolctl's context costs milliseconds, as much as a whole structural sample's search).
+_analyze_batch = analyze_batch.__wrapped__
 
 
 def _is_fast(path: str) -> bool:
@@ -98,6 +126,8 @@ class ParameterMap:
             try:
                 paths[col] = expand_name(rig.data, col)
             except RigError:
+                if col in SHORT_NAMES:
+                    raise  # a known name this rig cannot take: its own message says why
                 unknown.append(col)
         if unknown:
             raise RigError(f"unknown parameter name(s): {', '.join(map(repr, unknown))} — use a short name "
@@ -110,19 +140,24 @@ class ParameterMap:
 
 
 def _output_columns(model: RigModel) -> list[str]:
-    cols = ["first_critical_speed_rpm", "threshold_speed_rpm", "censored", "stability_margin", "min_log_decrement",
-            "growth_rate_at_operating_1_per_s", "whirl_ratio", "friction_torque_ratio"]
+    cols = ["first_critical_speed_rpm", "threshold_speed_rpm", "censored", "stability_margin",
+            "first_forward_log_decrement", "min_log_decrement", "growth_rate_at_operating_1_per_s", "whirl_ratio",
+            "friction_torque_ratio"]
     cols += [f"friction_torque_ratio_{c.name}" for c in model.couplings]
-    return cols + ["locked", "sfd_damping_N_s_per_m", "status", "message", "evaluations"]
+    cols += [f"{q}_{c.name}" for c in model.couplings for q in ("x0_implied_eccentricity_m", "x0_amplitude_m")]
+    return cols + ["locked", "sfd_damping_N_s_per_m", "sfd_flooded", "status", "message", "evaluations"]
 
 
 def _failed_row(model: RigModel | None, message: str, couplings=()) -> dict:
     row = {"first_critical_speed_rpm": np.nan, "threshold_speed_rpm": np.nan, "censored": False,
-           "stability_margin": np.nan, "min_log_decrement": np.nan, "growth_rate_at_operating_1_per_s": np.nan, "whirl_ratio": np.nan,
-           "friction_torque_ratio": np.nan, "locked": False, "sfd_damping_N_s_per_m": np.nan,
+           "stability_margin": np.nan, "first_forward_log_decrement": np.nan, "min_log_decrement": np.nan,
+           "growth_rate_at_operating_1_per_s": np.nan, "whirl_ratio": np.nan,
+           "friction_torque_ratio": np.nan, "locked": False, "sfd_damping_N_s_per_m": np.nan, "sfd_flooded": False,
            "status": FAILED, "message": message, "evaluations": 0}
     for c in (model.couplings if model is not None else couplings):
-        row[f"friction_torque_ratio_{c.name if hasattr(c, 'name') else c}"] = np.nan
+        name = c.name if hasattr(c, "name") else c
+        for q in ("friction_torque_ratio", "x0_implied_eccentricity_m", "x0_amplitude_m"):
+            row[f"{q}_{name}"] = np.nan
     return row
 
 
@@ -162,42 +197,49 @@ def _operating_point(model: RigModel, values: Mapping[str, Any], paths: Mapping[
     for col, value in values.items():
         for p in paths[col]:
             check_field(d, p, float(value))
-    c_sfd = 0.0
+    c_sfd, flooded = 0.0, False
     if model.sfd is not None:
         c_sfd = float(model.sfd.damping(supply, reference_gas_fraction=beta0, damping_N_s_per_m=sfd_direct))
+        flooded = sfd_direct is None and bool(model.sfd.flooded(supply))
     elif beta0 is not None or sfd_direct is not None:
         raise ValueError("the rig has no [sfd] table")
     return OperatingPoint(mu, torque, tuple(clear[c.name] for c in model.couplings), c_sfd,
-                          tuple(q[c.name] for c in model.rotor.cross_couplings))
+                          tuple(q[c.name] for c in model.rotor.cross_couplings), flooded)
 
 
 def _results_rows(model: RigModel, results, ops: list[OperatingPoint]) -> list[dict]:
     hi = model.speed_range_rad_s[1]
     rows = []
     for r, op in zip(results, ops):
+        flooded = bool(op.sfd_flooded)
         th = r.threshold_speed_rad_s
         row = {
             "first_critical_speed_rpm": float(rad_s_to_rpm(r.first_critical_speed_rad_s)),
             "threshold_speed_rpm": float(rad_s_to_rpm(th if th is not None else hi)),
             "censored": th is None,
             "stability_margin": r.stability_margin_log_dec,
+            "first_forward_log_decrement": r.first_forward_log_dec,
             "min_log_decrement": r.min_log_decrement,
             "growth_rate_at_operating_1_per_s": r.growth_at_operating_1_per_s,
             "whirl_ratio": r.whirl_frequency_rad_s / (th if th is not None else hi),
             "friction_torque_ratio": max(r.friction_torque_ratio) if r.friction_torque_ratio else 0.0,
             "locked": bool(r.locked) and all(r.locked),
             "sfd_damping_N_s_per_m": op.sfd_damping_N_s_per_m,
+            "sfd_flooded": flooded,
             "status": r.status,
             "message": "",
             "evaluations": r.evaluations,
         }
-        for c, g in zip(model.couplings, r.friction_torque_ratio):
+        for c, g, e, x0 in zip(model.couplings, r.friction_torque_ratio, r.x0_implied_eccentricity_m, r.x0_amplitude_m):
             row[f"friction_torque_ratio_{c.name}"] = g
+            row[f"x0_implied_eccentricity_m_{c.name}"] = e
+            row[f"x0_amplitude_m_{c.name}"] = x0
         rows.append(row)
     return rows
 
 
-def _evaluate_group(model: RigModel, frame: pd.DataFrame, pmap: ParameterMap, fast_cols: list[str], reduced: bool) -> list[dict]:
+def _evaluate_group(model: RigModel, frame: pd.DataFrame, pmap: ParameterMap, fast_cols: list[str], reduced: bool,
+                    shortcuts: ThresholdShortcuts | None = None) -> list[dict]:
     """All samples of one structural group: shared matrices, batched analysis."""
     systems = prepare_systems(model, reduced)
     rows: list[dict | None] = [None] * len(frame)
@@ -211,22 +253,44 @@ def _evaluate_group(model: RigModel, frame: pd.DataFrame, pmap: ParameterMap, fa
     for start in range(0, len(ok_idx), BATCH):
         idx, ops = ok_idx[start:start + BATCH], ok_ops[start:start + BATCH]
         try:
-            results = analyze_batch(make_evaluator(model, OperatingPoints.of(ops), reduced, systems))
+            results = _analyze_batch(make_evaluator(model, OperatingPoints.of(ops), reduced, systems), shortcuts=shortcuts)
             for i, row in zip(idx, _results_rows(model, results, ops)):
                 rows[i] = row
         except Exception:  # isolate the failing sample(s): rerun one by one
             for i, op in zip(idx, ops):
                 try:
-                    res = analyze_batch(make_evaluator(model, OperatingPoints.of([op]), reduced, systems))
+                    res = _analyze_batch(make_evaluator(model, OperatingPoints.of([op]), reduced, systems), shortcuts=shortcuts)
                     rows[i] = _results_rows(model, res, [op])[0]
                 except Exception as exc:  # noqa: BLE001 - recorded, never raised
                     rows[i] = _failed_row(model, f"{type(exc).__name__}: {exc}")
     return rows
 
 
+_FIELD_CHECKED = ("bearings", "couplings", "disks", "materials", "cross_couplings")
+
+
+def _structural_rig(rig: Rig, values: Mapping[str, Any], pmap: ParameterMap) -> Rig:
+    """The rig with one structural group's values. A numeric field the rig file already has
+    (``bearings.b1.stiffness_N_per_m``, ``couplings.x.face_width_m``) is checked by itself
+    (:func:`uqspline.rig.check_field`: type, range, plausibility) and set in a copy of only the
+    tables on its path; anything else goes through :meth:`Rig.with_overrides` (a deep copy and
+    the full validation)."""
+    paths = [(p, v) for col, v in values.items() for p in pmap.paths[col]]
+    def plain(p, v):
+        parts = p.split(".")
+        return (len(parts) == 3 and parts[0] in _FIELD_CHECKED and isinstance(v, (int, float, np.number))
+                and not isinstance(v, (bool, np.bool_)) and isinstance(rig.data.get(parts[0], {}).get(parts[1]), dict)
+                and isinstance(rig.data[parts[0]][parts[1]].get(parts[2]), (int, float)))
+    if not all(plain(p, v) for p, v in paths):
+        return rig.with_overrides(values)
+    # an integer stays one (teeth): the rig's integer fields refuse 20.0
+    return rig.with_numbers({p: (v.item() if isinstance(v, np.number) else v) for p, v in paths})
+
+
 @single_blas_thread
 def forward(rig: Rig | str, samples: pd.DataFrame, operating_speed_rpm: float | None = None,
-            speed_range_rpm: tuple[float, float] | None = None, reduced: bool = True) -> pd.DataFrame:
+            speed_range_rpm: tuple[float, float] | None = None, reduced: bool = True,
+            shortcuts: ThresholdShortcuts | None = None) -> pd.DataFrame:
     """Evaluate the rig at every sample (row) of ``samples``; see the module docstring.
 
     Parameters
@@ -237,6 +301,9 @@ def forward(rig: Rig | str, samples: pd.DataFrame, operating_speed_rpm: float | 
         ``operating.max_operating_speed_rpm``).
     speed_range_rpm : the analysed range (default: the rig's ``operating.speed_range_rpm``).
     reduced : use the reduced-order model (checked against the full-order model in the tests).
+    shortcuts : which parts of the threshold search may be skipped
+        (:class:`uqspline.physics.model.ThresholdShortcuts`; default: every one whose conditions
+        hold; ``ThresholdShortcuts(exhaustive=True)`` for the plain search).
     """
     if not isinstance(rig, Rig):
         rig = load_rig(rig)
@@ -256,23 +323,28 @@ def forward(rig: Rig | str, samples: pd.DataFrame, operating_speed_rpm: float | 
     frame = samples.reset_index(drop=True)
     groups = frame.groupby(structural, sort=False, dropna=False).indices if structural else {(): np.arange(len(frame))}
     columns = None
+    tooth_cache: dict = {}  # tooth-pair stiffness per geometry, for this call's structural groups
     for key, positions in groups.items():
         positions = np.asarray(positions)
         values = dict(zip(structural, key if isinstance(key, tuple) else (key,)))
         try:
-            model = build_model(rig.with_overrides(values) if values else rig)
+            model = build_model(_structural_rig(rig, values, pmap) if values else rig, tooth_cache)
         except (ValueError, TypeError, KeyError) as exc:
             for p in positions:
-                rows[p] = _failed_row(None, str(exc), couplings=list(rig.data["couplings"]))
+                rows[p] = _failed_row(None, str(exc), couplings=list(rig.data.get("couplings", {})))
             continue
         columns = columns or _output_columns(model)
-        group_rows = _evaluate_group(model, frame.iloc[positions], pmap, fast, reduced)
+        try:
+            group_rows = _evaluate_group(model, frame.iloc[positions], pmap, fast, reduced, shortcuts)
+        except Exception as exc:  # noqa: BLE001 - the structure itself cannot be analysed: every sample fails
+            group_rows = [_failed_row(model, f"{type(exc).__name__}: {exc}")] * len(positions)
         for p, row in zip(positions, group_rows):
             rows[p] = row
     if columns is None:
         columns = _output_columns(build_model(rig))
     out = pd.DataFrame(rows, columns=columns, index=samples.index)
-    return out.astype({"censored": bool, "locked": bool, "evaluations": int, "status": str, "message": str})
+    return out.astype({"censored": bool, "locked": bool, "sfd_flooded": bool, "evaluations": int, "status": str,
+                       "message": str})
 
 
-__all__ = ["forward", "ParameterMap"]
+__all__ = ["FAILED", "NOT_APPLICABLE_OUTPUTS", "STATUSES", "ParameterMap", "forward", "may_be_missing"]

@@ -59,11 +59,14 @@ SCHEMA: dict[str, dict[str, tuple]] = {
         "youngs_modulus_Pa": (NUM, True, "pos"),
         "poisson_ratio": (NUM, True, "poisson"),
         "density_kg_per_m3": (NUM, True, "pos"),
+        "internal_damping_s": (NUM, False, "nonneg"),
+        "loss_factor": (NUM, False, "nonneg"),
     },
     "shaft": {"material": (str, True, None), "start_m": (NUM, True, None), "sections": (list, True, None),
               "description": (str, False, None)},
     "section": {"length_m": (NUM, True, "pos"), "outer_diameter_m": (NUM, True, "pos"),
-                "inner_diameter_m": (NUM, False, "nonneg"), "elements": (int, False, "posint")},
+                "inner_diameter_m": (NUM, False, "nonneg"), "elements": (int, False, "posint"),
+                "internal_damping_s": (NUM, False, "nonneg"), "loss_factor": (NUM, False, "nonneg")},
     "disk": {**_NODE_REF, "mass_kg": (NUM, False, "nonneg"), "diametral_inertia_kg_m2": (NUM, False, "nonneg"),
              "polar_inertia_kg_m2": (NUM, False, "nonneg"), "outer_diameter_m": (NUM, False, "pos"),
              "inner_diameter_m": (NUM, False, "nonneg"), "width_m": (NUM, False, "pos"), "material": (str, False, None),
@@ -72,8 +75,8 @@ SCHEMA: dict[str, dict[str, tuple]] = {
                 "angular_stiffness_N_m_per_rad": (NUM, False, "nonneg"), "description": (str, False, None)},
     "sfd": {**_NODE_REF, "damping_N_s_per_m": (NUM, False, "nonneg"), "journal_radius_m": (NUM, False, "pos"),
             "land_length_m": (NUM, False, "pos"), "radial_clearance_m": (NUM, False, "pos"),
-            "film": (str, False, ("pi", "2pi")), "viscosity_Pa_s": (NUM, False, "pos"),
-            "orbit_eccentricity_ratio": (NUM, False, "ecc"),
+            "film": (str, False, ("pi", "2pi", "auto")), "viscosity_Pa_s": (NUM, False, "pos"),
+            "orbit_eccentricity_ratio": (NUM, False, "ecc"), "dynamic_pressure_orbit_ratio": (NUM, False, "ecc"),
             "reference_gas_fraction": (NUM, False, "frac01"), "reference_pressure_Pa": (NUM, False, "pos"),
             "vapour_pressure_Pa": (NUM, False, "nonneg"), "ambient_pressure_Pa": (NUM, False, "pos"),
             "description": (str, False, None)},
@@ -94,6 +97,7 @@ SCHEMA: dict[str, dict[str, tuple]] = {
         "reference_friction_torque_Nm": (NUM, False, "pos"),
         "viscous_lateral_damping_N_s_per_m": (NUM, False, "nonneg"),
         "viscous_angular_damping_N_m_s_per_rad": (NUM, False, "nonneg"),
+        "damping_law": (str, False, DAMPING_LAWS),
         "description": (str, False, None),
     },
     "tooth": {"module_m": (NUM, True, "pos"), "addendum_coeff": (NUM, False, "pos"), "dedendum_coeff": (NUM, False, "pos"),
@@ -103,7 +107,7 @@ SCHEMA: dict[str, dict[str, tuple]] = {
 TOP_LEVEL = {"rig": "rig", "model": "model", "operating": "operating", "materials": "material*", "shafts": "shaft*",
              "disks": "disk*", "bearings": "bearing*", "sfd": "sfd", "couplings": "coupling*",
              "cross_couplings": "cross_coupling*", "unbalance": "unbalance*", "assumptions": "free", "sources": "free"}
-REQUIRED_TOP = ("rig", "operating", "materials", "shafts", "bearings", "couplings")
+REQUIRED_TOP = ("rig", "operating", "materials", "shafts", "bearings")
 
 SHORT_NAMES: dict[str, str] = {
     "mu": "operating.friction_coefficient",
@@ -186,6 +190,10 @@ SCHEMA["node_ref"] = dict(_NODE_REF)
 PLAUSIBLE: dict[tuple[str, str], tuple[float, float, str]] = {
     ("material", "youngs_modulus_Pa"): (1e6, 1.5e12, "from soft polymers to diamond"),
     ("material", "density_kg_per_m3"): (10.0, 2.5e4, "from foams to osmium"),
+    ("material", "internal_damping_s"): (0.0, 1e-2, "Kelvin-Voigt retardation times of metals and composites (1e-6 to 1e-3 s)"),
+    ("material", "loss_factor"): (0.0, 0.5, "material loss factors (steel 1e-4 to 1e-3, composites up to 0.05)"),
+    ("section", "internal_damping_s"): (0.0, 1e-2, "Kelvin-Voigt retardation times of metals and composites (1e-6 to 1e-3 s)"),
+    ("section", "loss_factor"): (0.0, 0.5, "material loss factors (steel 1e-4 to 1e-3, composites up to 0.05)"),
     ("section", "length_m"): (0.0, 100.0, "a rotor section"),
     ("section", "outer_diameter_m"): (0.0, 10.0, "a rotor shaft"),
     ("disk", "mass_kg"): (0.0, 1e6, "a rotor disk"),
@@ -302,7 +310,7 @@ def validate(data: Mapping[str, Any]) -> None:
             continue
         if kind.endswith("*"):
             group = data[key]
-            if not isinstance(group, dict) or not group:
+            if not isinstance(group, dict) or (not group and key != "couplings"):
                 raise RigError(f"[{key}] must hold at least one named table, got {group!r}")
             for name, table in group.items():
                 _validate_table(f"{key}.{name}", table, kind[:-1])
@@ -326,7 +334,7 @@ def validate(data: Mapping[str, Any]) -> None:
                            "or outer_diameter_m, width_m and material")
         if geometric and disk["material"] not in data["materials"]:
             raise RigError(f"disks.{name}.material = {disk['material']!r} is not defined in [materials]")
-    for name, cpl in data["couplings"].items():
+    for name, cpl in data.get("couplings", {}).items():
         has_k = "lateral_stiffness_N_per_m" in cpl and "angular_stiffness_N_m_per_rad" in cpl
         if not has_k and "tooth" not in cpl:
             raise RigError(f"couplings.{name} needs lateral_stiffness_N_per_m and angular_stiffness_N_m_per_rad, "
@@ -370,6 +378,31 @@ class Rig:
     def get(self, path: str) -> Any:
         return get_path(self.data, path)
 
+    def with_numbers(self, values: Mapping[str, int | float]) -> "Rig":
+        """A new rig with existing numeric fields replaced, by dotted path ``table.name.field``:
+        each value is checked by :func:`check_field` (type, range, plausible magnitude) and only
+        the tables on its path are copied. The rest of the file is unchanged and was validated,
+        and no cross-field rule of :func:`validate` reads a number's value, so the whole-file
+        validation is not repeated (the fast path for the structural samples of ``forward``)."""
+        data = dict(self.data)
+        for path, value in values.items():
+            parts = path.split(".")
+            if len(parts) != 3 or not isinstance(self.data.get(parts[0], {}).get(parts[1]), dict) or \
+                    isinstance(self.data[parts[0]][parts[1]].get(parts[2]), bool) or \
+                    not isinstance(self.data[parts[0]][parts[1]].get(parts[2]), NUM):
+                raise RigError(f"{path} is not a number of the rig file: set it with with_overrides")
+            check_field(self.data, path, value)
+            head, name, leaf = parts
+            if data[head] is self.data[head]:
+                data[head] = dict(self.data[head])
+            if data[head][name] is self.data[head][name]:
+                data[head][name] = dict(self.data[head][name])
+            data[head][name][leaf] = value
+        new = object.__new__(Rig)  # every changed field checked above; see the docstring
+        object.__setattr__(new, "data", data)
+        object.__setattr__(new, "path", self.path)
+        return new
+
     def with_overrides(self, overrides: Mapping[str, Any]) -> "Rig":
         """A new rig with values replaced; names are short names or dotted paths (see module doc)."""
         data = copy.deepcopy(self.data)
@@ -384,6 +417,8 @@ def expand_name(data: Mapping[str, Any], name: str) -> list[str]:
     target = SHORT_NAMES.get(name, name)
     if target.startswith("couplings.*."):
         leaf = target.split(".", 2)[2]
+        if not data.get("couplings"):
+            raise RigError(f"parameter {name!r} sets every spline coupling, and the rig has none")
         return [f"couplings.{c}.{leaf}" for c in data["couplings"]]
     if target.startswith("sfd.") and "sfd" not in data:
         raise RigError(f"parameter {name!r} needs an [sfd] table in the rig")
@@ -408,7 +443,8 @@ def _optional_field_allowed(parent: str, leaf: str) -> bool:
     kinds = {"operating": "operating", "model": "model", "sfd": "sfd"}
     if len(parts) == 1 and parts[0] in kinds:
         return leaf in SCHEMA[kinds[parts[0]]]
-    groups = {"couplings": "coupling", "bearings": "bearing", "disks": "disk", "cross_couplings": "cross_coupling"}
+    groups = {"couplings": "coupling", "bearings": "bearing", "disks": "disk", "cross_couplings": "cross_coupling",
+              "materials": "material"}
     if len(parts) == 2 and parts[0] in groups:
         return leaf in SCHEMA[groups[parts[0]]]
     return False

@@ -45,20 +45,39 @@ class SFDModel:
     reference_pressure_Pa: float
     vapour_pressure_Pa: float
     ambient_pressure_Pa: float
+    film_auto: bool = False
+    dynamic_pressure_orbit_ratio: float = 0.1
+    dynamic_pressure_whirl_rad_s: float = 0.0
 
     def damping(self, supply_pressure_gauge_Pa=0.0, reference_gas_fraction=None, damping_N_s_per_m=None):
         """Damping cxx = cyy (Eq. 52), N·s/m: given directly, or short-bearing (π/2π film)
-        reduced by the gas fraction of Eqs. 73–74 at the gauge supply pressure."""
+        reduced by the gas fraction of Eqs. 73–74 at the gauge supply pressure. Under
+        ``film = "auto"`` the film is full (2π) where the supply pressure reaches the peak
+        dynamic pressure of an orbit of ``dynamic_pressure_orbit_ratio`` whirling at the maximum
+        operating speed (:func:`uqspline.physics.sfd.flooded_film`), cavitated (π) elsewhere."""
         if damping_N_s_per_m is not None:
             return np.asarray(damping_N_s_per_m, dtype=float)
         if self.geometry is None:
             return np.asarray(self.damping_N_s_per_m, dtype=float)
         beta0 = self.reference_gas_fraction if reference_gas_fraction is None else reference_gas_fraction
-        return np.asarray(sfdlib.sfd_damping(
+        c = np.asarray(sfdlib.sfd_damping(
             self.geometry, self.viscosity_Pa_s, beta0, supply_pressure_gauge_Pa,
             ambient_pressure_Pa=self.ambient_pressure_Pa, vapour_pressure_Pa=self.vapour_pressure_Pa,
             reference_pressure_Pa=self.reference_pressure_Pa,
         ), dtype=float)
+        if not self.film_auto:
+            return c
+        # the geometry holds the pi film; a full film has twice its direct damping
+        return c * np.where(self.flooded(supply_pressure_gauge_Pa), 2.0, 1.0)
+
+    def flooded(self, supply_pressure_gauge_Pa=0.0):
+        """Full (2π) film at this gauge supply pressure (only meaningful under ``film = "auto"``)."""
+        if self.geometry is None:
+            return np.zeros(np.shape(supply_pressure_gauge_Pa), dtype=bool)
+        if not self.film_auto:
+            return np.full(np.shape(supply_pressure_gauge_Pa), self.geometry.film == "2pi")
+        return sfdlib.flooded_film(self.geometry, self.viscosity_Pa_s, supply_pressure_gauge_Pa,
+                                   self.dynamic_pressure_whirl_rad_s, self.dynamic_pressure_orbit_ratio)
 
 
 @dataclass(frozen=True)
@@ -81,28 +100,33 @@ class RigModel:
     def operating_point(self) -> "OperatingPoint":
         op = self.rig.data["operating"]
         q = tuple(c.q_N_per_m for c in self.rotor.cross_couplings)
-        c_sfd = 0.0
+        c_sfd, flooded = 0.0, False
         if self.sfd is not None:
-            c_sfd = float(self.sfd.damping(op.get("sfd_supply_pressure_gauge_Pa", 0.0)))
+            supply = op.get("sfd_supply_pressure_gauge_Pa", 0.0)
+            c_sfd = float(self.sfd.damping(supply))
+            flooded = bool(self.sfd.flooded(supply))
         return OperatingPoint(
             mu=float(op["friction_coefficient"]),
             torque_Nm=float(op["torque_Nm"]),
             clearances_m=tuple(c.clearance_m for c in self.couplings),
             sfd_damping_N_s_per_m=c_sfd,
             cross_coupling_N_per_m=q,
+            sfd_flooded=flooded,
         )
 
 
 @dataclass(frozen=True)
 class OperatingPoint:
     """What changes per sample without reassembling: μ, T (every coupling), each coupling's
-    clearance (m), the SFD damping (N·s/m) and the cross-coupled stiffnesses Q (N/m)."""
+    clearance (m), the SFD damping (N·s/m) and the cross-coupled stiffnesses Q (N/m);
+    ``sfd_flooded`` records whether that damping is of a full (2π) film."""
 
     mu: float
     torque_Nm: float
     clearances_m: tuple[float, ...]
     sfd_damping_N_s_per_m: float = 0.0
     cross_coupling_N_per_m: tuple[float, ...] = ()
+    sfd_flooded: bool = False
 
     def __post_init__(self) -> None:
         if not (0.0 <= self.mu <= 1.5) or not math.isfinite(self.mu):
@@ -129,8 +153,11 @@ def _disk_from_table(name: str, table: Mapping, node: int, materials: Mapping) -
     return Disk(node, float(m), float(jd), float(jp), name)
 
 
-def _coupling_stiffness(name: str, table: Mapping) -> tuple[float, float]:
-    """KL, KA given directly, or from the tooth geometry through the Improved Integral Method."""
+def _coupling_stiffness(name: str, table: Mapping, tooth_cache: dict | None = None) -> tuple[float, float]:
+    """KL, KA given directly, or from the tooth geometry through the Improved Integral Method.
+
+    ``tooth_cache`` (a dict the caller holds, e.g. for the samples of one forward call) keeps the
+    tooth-pair stiffness per geometry: the integral is the costly part of building a model."""
     if "lateral_stiffness_N_per_m" in table:
         return float(table["lateral_stiffness_N_per_m"]), float(table["angular_stiffness_N_m_per_rad"])
     from uqspline.physics import tooth as toothlib
@@ -142,12 +169,27 @@ def _coupling_stiffness(name: str, table: Mapping) -> tuple[float, float]:
     for key in ("addendum_coeff", "dedendum_coeff", "youngs_modulus_Pa", "poisson_ratio", "plane"):
         if key in t:
             kwargs[key] = t[key]
-    try:
-        geometry = toothlib.SplineGeometry(**kwargs)
-        internal = toothlib.mating_internal_spline(geometry, t.get("internal_rim_radius_m"))
-        k = toothlib.tooth_pair_stiffness(geometry, internal)
-    except (ValueError, TypeError) as exc:
-        raise RigError(f"couplings.{name}.tooth: {exc}") from None
+    # Every compliance of the Improved Integral Method is ∝ 1/b (A, I and the root stiffness ∝ b):
+    # with the plane condition fixed, k is computed per unit face width, always (so a cached and a
+    # fresh value are the same number), and one entry serves every face width.
+    width = float(kwargs["face_width_m"])
+    per_width = t.get("plane") in ("strain", "stress") and math.isfinite(width) and width > 0
+    if per_width:
+        kwargs["face_width_m"] = 1.0
+    key = (tuple(sorted((k, repr(v)) for k, v in kwargs.items())), repr(t.get("internal_rim_radius_m")))
+    if tooth_cache is not None and key in tooth_cache:
+        k = tooth_cache[key]
+    else:
+        try:
+            geometry = toothlib.SplineGeometry(**kwargs)
+            internal = toothlib.mating_internal_spline(geometry, t.get("internal_rim_radius_m"))
+            k = toothlib.tooth_pair_stiffness(geometry, internal)
+        except (ValueError, TypeError) as exc:
+            raise RigError(f"couplings.{name}.tooth: {exc}") from None
+        if tooth_cache is not None:
+            tooth_cache[key] = k
+    if per_width:
+        k = k * width
     return float(lateral_stiffness(table["teeth"], k)), float(angular_stiffness(table["teeth"], k, table["face_width_m"]))
 
 
@@ -173,8 +215,11 @@ def _shaft_nodes(d: Mapping) -> tuple[list[BeamElement], list[str], list[float],
             le = sec["length_m"] / ne
             do, di = sec["outer_diameter_m"], sec.get("inner_diameter_m", 0.0)
             kappa = cowper_shear_coefficient(do, di, nu)
+            # Internal damping of the section, else of its material (Kelvin-Voigt time, loss factor).
+            eta_v = sec.get("internal_damping_s", mat.get("internal_damping_s", 0.0))
+            eta_h = sec.get("loss_factor", mat.get("loss_factor", 0.0))
             for _ in range(ne):
-                beams.append(BeamElement(len(labels) - 1, le, do, di, E, G, rho, kappa))
+                beams.append(BeamElement(len(labels) - 1, le, do, di, E, G, rho, kappa, eta_v, eta_h))
                 z += le
                 labels.append(f"{sname}@{z:.4f}")
                 positions.append(z)
@@ -197,14 +242,14 @@ def _node_locator(node_of: Mapping[str, list[tuple[float, int]]]):
     return node
 
 
-def _spline_couplings(d: Mapping, node) -> tuple[list[CouplingLink], list[SplineCoupling], list[Disk]]:
+def _spline_couplings(d: Mapping, node, tooth_cache: dict | None = None) -> tuple[list[CouplingLink], list[SplineCoupling], list[Disk]]:
     """Per coupling: its link (KL, KA of Eqs. 15, 21), its physics object and its two spline halves."""
     links, couplings, halves = [], [], []
-    for name, t in d["couplings"].items():
+    for name, t in d.get("couplings", {}).items():
         ne, ni = node(f"couplings.{name}.external", t["external"]), node(f"couplings.{name}.internal", t["internal"])
         if ne == ni:
             raise RigError(f"couplings.{name}: external and internal are the same node")
-        kl, ka = _coupling_stiffness(name, t)
+        kl, ka = _coupling_stiffness(name, t, tooth_cache)
         links.append(CouplingLink(ne, ni, kl, ka, name))
         for part, nd in (("external_spline", ne), ("internal_spline", ni)):
             p = t[part]
@@ -218,6 +263,7 @@ def _spline_couplings(d: Mapping, node) -> tuple[list[CouplingLink], list[Spline
             relative_eccentricity_m=t.get("relative_eccentricity_m", 0.0), slip_threshold_Nm=t.get("slip_threshold_Nm", 0.48),
             viscous_lateral_damping_N_s_per_m=t.get("viscous_lateral_damping_N_s_per_m", 0.0),
             viscous_angular_damping_N_m_s_per_rad=t.get("viscous_angular_damping_N_m_s_per_rad", 0.0),
+            damping_law=t.get("damping_law"),
         )
         couplings.append(_with_table1_amplitudes(cpl, t))
     return links, couplings, halves
@@ -229,17 +275,23 @@ def _sfd_model(d: Mapping, node) -> SFDModel | None:
     if s is None:
         return None
     geom = None
+    film = s.get("film", "pi")
     if "journal_radius_m" in s and "damping_N_s_per_m" not in s:
         geom = sfdlib.SFDGeometry(s["journal_radius_m"], s["land_length_m"], s["radial_clearance_m"],
-                                  s.get("film", "pi"), s.get("orbit_eccentricity_ratio", 0.0))
+                                  "pi" if film == "auto" else film, s.get("orbit_eccentricity_ratio", 0.0))
     amb = s.get("ambient_pressure_Pa", sfdlib.STANDARD_ATMOSPHERE_PA)
+    op = d["operating"]
+    whirl = op.get("max_operating_speed_rpm", op["speed_range_rpm"][1]) * RPM
     return SFDModel(node("sfd", s), s.get("damping_N_s_per_m"), geom, s.get("viscosity_Pa_s"),
                     s.get("reference_gas_fraction", 0.0), s.get("reference_pressure_Pa", amb),
-                    s.get("vapour_pressure_Pa", sfdlib.DEFAULT_VAPOUR_PRESSURE_PA), amb)
+                    s.get("vapour_pressure_Pa", sfdlib.DEFAULT_VAPOUR_PRESSURE_PA), amb,
+                    film_auto=film == "auto", dynamic_pressure_orbit_ratio=s.get("dynamic_pressure_orbit_ratio", 0.1),
+                    dynamic_pressure_whirl_rad_s=whirl)
 
 
-def build_model(rig: Rig) -> RigModel:
-    """Turn a validated rig into physics objects (see ``docs/rig_format.md``)."""
+def build_model(rig: Rig, tooth_cache: dict | None = None) -> RigModel:
+    """Turn a validated rig into physics objects (see ``docs/rig_format.md``); ``tooth_cache``:
+    see :func:`_coupling_stiffness`."""
     d = rig.data
     beams, labels, positions, node_of = _shaft_nodes(d)
     node = _node_locator(node_of)
@@ -250,7 +302,7 @@ def build_model(rig: Rig) -> RigModel:
     cross = [CrossCoupledStiffness(node(f"cross_couplings.{n}", t), t["q_N_per_m"], n)
              for n, t in d.get("cross_couplings", {}).items()]
     op = d["operating"]
-    links, couplings, halves = _spline_couplings(d, node)
+    links, couplings, halves = _spline_couplings(d, node, tooth_cache)
     disks += halves
     sfd_model = _sfd_model(d, node)
     rotor = Rotor(len(labels), tuple(beams), tuple(disks), tuple(bearings), (), tuple(links), tuple(cross), tuple(positions))

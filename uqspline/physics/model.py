@@ -19,16 +19,18 @@ from uqspline.physics.assembly import (RPM, OperatingPoint, RigModel, SFDModel, 
                                        rpm_to_rad_s)
 from uqspline.physics.reduction import ritz_basis
 from uqspline.physics.rotor import RotorMatrices, StateBasis, assemble, lateral_dof
-from uqspline.physics.spline import friction_coefficients
+from uqspline.physics.spline import friction_coefficients, x0_implied_state
+from uqspline.physics.stability_bounds import first_needed_points
 from uqspline.util.blas import single_blas_thread
 
 __all__ = ["NEUTRAL_TOLERANCE", "OperatingPoint", "OperatingPoints", "PreparedSystem", "RPM", "RigModel", "SFDModel",
-           "StabilityEvaluator", "StabilityResult", "analyze", "analyze_batch", "build_model",
+           "StabilityEvaluator", "StabilityResult", "ThresholdShortcuts", "analyze", "analyze_batch", "build_model", "stability_margin",
            "first_forward_log_decrement", "make_evaluator", "mode_report", "prepare", "prepare_systems",
            "rad_s_to_rpm", "rpm_to_rad_s"]
 
 NEUTRAL_TOLERANCE = 1e-9  # Re λ must exceed this fraction of |λ| to count as unstable
-from uqspline.physics.stability import eigen_decomposition, find_thresholds, first_critical_speed, log_decrement, strain_energy_shares
+from uqspline.physics.stability import (bounded_log_decrement, eigen_decomposition, find_thresholds, first_critical_speed,
+                                        log_decrement, strain_energy_shares)
 
 
 @dataclass(frozen=True)
@@ -223,15 +225,15 @@ class StabilityEvaluator:
         flat_cl, flat_ca = cl.reshape(S * G, -1), ca.reshape(S * G, -1)
         c_sfd, q = rep(ops.sfd_damping_N_s_per_m), rep(ops.cross_coupling_N_per_m)
         if self.model.form.locked_coupling != "rigid" or not locked.any():
-            D = self.elastic.basis(self.reduced).state_matrices(flat_speed, flat_cl, flat_ca, c_sfd, q)
-            lam = np.linalg.eigvals(D)
+            lam = self.elastic.basis(self.reduced).eigenvalues(flat_speed, flat_cl, flat_ca, c_sfd, q)
         else:
             flat_locked = locked.reshape(S * G, -1)
-            lam = np.full((S * G, self.elastic.basis(self.reduced).constant.shape[0]), np.nan + 0j)
+            width = self.elastic.basis(self.reduced).constant.shape[0] * (1 + self.elastic.full.has_hysteretic)
+            lam = np.full((S * G, width), np.nan + 0j)
             for pat in {tuple(r) for r in flat_locked}:
                 idx = np.flatnonzero((flat_locked == np.array(pat)).all(axis=1))
                 basis = self._system_for(pat).basis(self.reduced)
-                part = np.linalg.eigvals(basis.state_matrices(flat_speed[idx], flat_cl[idx], flat_ca[idx], c_sfd[idx], q[idx]))
+                part = basis.eigenvalues(flat_speed[idx], flat_cl[idx], flat_ca[idx], c_sfd[idx], q[idx])
                 lam[idx, : part.shape[1]] = part
         lam = np.take_along_axis(lam, np.argsort(np.where(np.isfinite(lam), lam.imag, np.inf), axis=-1), axis=-1)
         return lam.reshape(S, G, -1)
@@ -314,6 +316,11 @@ class StabilityResult:
     coupling sticks at every speed of the range).
     whirl_frequency_rad_s : of the unstable mode just above the threshold; when there is none,
     of the first forward mode at the upper end of the range.
+    stability_margin_log_dec : :func:`stability_margin` at the operating speed (every mode).
+    first_forward_log_dec : log decrement of the first forward mode there.
+    x0_implied_eccentricity_m, x0_amplitude_m : per coupling, what the empirical X0 law implies
+    (:func:`uqspline.physics.spline.x0_implied_state`) at the threshold speed, or at the
+    operating speed when there is no threshold; NaN when the law does not apply.
     """
 
     first_critical_speed_rad_s: float
@@ -328,6 +335,9 @@ class StabilityResult:
     evaluations: int
     scan_speeds_rad_s: np.ndarray = field(repr=False)
     scan_growth_1_per_s: np.ndarray = field(repr=False)
+    first_forward_log_dec: float = float("nan")
+    x0_implied_eccentricity_m: tuple[float, ...] = ()
+    x0_amplitude_m: tuple[float, ...] = ()
 
     @property
     def whirl_ratio(self) -> float | None:
@@ -353,29 +363,112 @@ def first_forward_log_decrement(lam: np.ndarray) -> np.ndarray:
     return np.where(np.isfinite(np.min(freq, axis=-1)), log_decrement(chosen), np.nan)
 
 
+def stability_margin(lam: np.ndarray, max_frequency_rad_s: float) -> np.ndarray:
+    """The smallest log decrement over every mode, per row of ``lam`` (..., 2n).
+
+    Each mode's δ̃ = −2π (Re λ − ``NEUTRAL_TOLERANCE``·|λ|) / max(|Im λ|, |Re λ|)
+    (:func:`uqspline.physics.stability.bounded_log_decrement` with the neutral offset of
+    :meth:`StabilityEvaluator.growth`): the log decrement of an underdamped mode, ±2π for an
+    overdamped one. The minimum is over the modes whose whirl frequency |Im λ| is at most
+    ``max_frequency_rad_s`` and over every growing mode whatever its frequency, so the margin is
+    negative exactly when the growth rate is positive (any mode, forward or backward, any
+    frequency). NaN when no mode qualifies.
+    """
+    lam = np.asarray(lam)
+    shifted = lam.real - NEUTRAL_TOLERANCE * np.abs(lam) + 1j * lam.imag
+    d = bounded_log_decrement(shifted)
+    consider = np.isfinite(lam) & ((np.abs(lam.imag) <= max_frequency_rad_s) | (shifted.real > 0))
+    m = np.min(np.where(consider, d, np.inf), axis=-1)
+    return np.where(np.isfinite(m), m, np.nan)
+
+
+def _x0_implied(evaluator: StabilityEvaluator, speeds: np.ndarray):
+    """Implied relative eccentricity and X0 amplitude (S, nc) at one speed per sample."""
+    model, ops = evaluator.model, evaluator.ops
+    wn = evaluator.first_critical_speed_rad_s
+    ecc, amp = [], []
+    for c in model.couplings:
+        e, x0 = x0_implied_state(c, model.form, ops.mu, ops.torque_Nm, speeds, wn)
+        ecc.append(e)
+        amp.append(x0)
+    S = len(ops)
+    return (np.stack(ecc, axis=1) if ecc else np.zeros((S, 0))), (np.stack(amp, axis=1) if amp else np.zeros((S, 0)))
+
+
+@dataclass(frozen=True)
+class ThresholdShortcuts:
+    """Which shortcuts the threshold search of :func:`analyze_batch` takes (``docs/evaluation.md``,
+    "What the threshold search skips"); each is applied only where its conditions hold.
+
+    exhaustive : the plain search (every grid point, every local maximum; the others are then off).
+    no_circulation : skip a sample with no circulatory force at any grid point (energy argument).
+    supercritical : skip the grid below the first forward critical speed Ω_c when rotating
+        damping is the only destabilising force.
+    lazy_scan : scan in chunks and stop at a sample's first positive point.
+    batched_refinement : refine local maxima by a golden-section search batched over samples.
+    """
+
+    exhaustive: bool = False
+    no_circulation: bool = True
+    supercritical: bool = True
+    lazy_scan: bool = True
+    batched_refinement: bool = True
+
+
+def _search(evaluator: StabilityEvaluator, grid: np.ndarray, shortcuts: ThresholdShortcuts):
+    S = len(evaluator.ops)
+    xtol = evaluator.model.threshold_tolerance_rad_s
+    growth = lambda sp, rows: evaluator.growth(sp, rows)  # noqa: E731
+    if shortcuts.exhaustive:
+        return find_thresholds(growth, grid, S, xtol_rad_s=xtol)
+    first = np.zeros(S, dtype=int)
+    if shortcuts.supercritical or shortcuts.no_circulation:
+        above_critical, no_circulation = first_needed_points(evaluator, grid)
+        if shortcuts.supercritical:
+            first = above_critical
+        if shortcuts.no_circulation:
+            first = np.where(no_circulation, grid.size, first)
+    return find_thresholds(growth, grid, S, xtol_rad_s=xtol, exhaustive=False, first_needed=first,
+                           lazy_scan=shortcuts.lazy_scan, batched_refinement=shortcuts.batched_refinement)
+
+
 @single_blas_thread
-def analyze_batch(evaluator: StabilityEvaluator, grid: np.ndarray | None = None) -> list[StabilityResult]:
+def analyze_batch(evaluator: StabilityEvaluator, grid: np.ndarray | None = None,
+                  shortcuts: ThresholdShortcuts | None = None) -> list[StabilityResult]:
     """First critical speed, threshold speed of instability, γ, locked state and stability margin
     of every sample of the evaluator (one batched search, :func:`find_thresholds`).
 
-    The stability margin is the logarithmic decrement of the first forward whirl mode at the
-    maximum operating speed (:func:`first_forward_log_decrement`; negative: unstable there):
-    smooth in the parameters, unlike the threshold speed, which jumps to "none" when the rotor
-    becomes stable in the whole range. ``min_log_decrement`` is the smallest over all modes.
+    The stability margin is the smallest log decrement over every mode at the maximum operating
+    speed (:func:`stability_margin`, modes whirling up to twice the top of the analysed speed
+    range, and every growing mode; negative: unstable there): piecewise smooth in the
+    parameters, unlike the threshold speed, which jumps to "none" when the rotor becomes stable
+    in the whole range. The first forward mode's log decrement
+    (:func:`first_forward_log_decrement`) is kept beside it; ``min_log_decrement`` is the plain
+    smallest −2π Re λ/|Im λ| over all modes. ``shortcuts`` (default: all that apply) says
+    which parts of the threshold search may be skipped; their results agree with the exhaustive
+    search to the rig's threshold tolerance (tested), but ``scan_growth_1_per_s`` is NaN where
+    the grid was not evaluated.
     """
     model = evaluator.model
     S = len(evaluator.ops)
     wn = evaluator.first_critical_speed_rad_s
     lo, hi = model.speed_range_rad_s
-    grid = evaluator.scan_grid() if grid is None else np.asarray(grid, dtype=float)
-    search = find_thresholds(lambda sp, rows: evaluator.growth(sp, rows), grid, S, xtol_rad_s=model.threshold_tolerance_rad_s)
+    grid = np.unique(evaluator.scan_grid() if grid is None else np.asarray(grid, dtype=float))
+    search = _search(evaluator, grid, ThresholdShortcuts() if shortcuts is None else shortcuts)
     th = search.speed_rad_s
     found = np.isfinite(th)
     # Eigenvalues at the operating speed, just above the threshold, and at the top of the range.
     probe = np.where(found, np.minimum(th + model.threshold_tolerance_rad_s, hi), hi)
-    lam = evaluator.eigenvalues(np.stack([np.full(S, model.max_operating_speed_rad_s), probe], axis=1))
-    lam_op, lam_probe = lam[:, 0], lam[:, 1]
-    margin = first_forward_log_decrement(lam_op)
+    operating = np.full(S, model.max_operating_speed_rad_s)
+    lam_op = evaluator.eigenvalues(operating[:, None])[:, 0]
+    # A censored sample's probe is the top of the range, usually the operating speed: solved once.
+    other = np.flatnonzero(probe != operating)
+    lam_probe = lam_op.copy()
+    if other.size:
+        lam_probe[other] = evaluator.eigenvalues(probe[other, None], other)[:, 0]
+    probes = 1 + (probe != operating)
+    margin = stability_margin(lam_op, 2 * hi)
+    first_forward = first_forward_log_decrement(lam_op)
     min_logdec = np.nanmin(np.where(np.isfinite(lam_op), log_decrement(lam_op), np.inf), axis=1)
     growth_op = np.nanmax(np.where(np.isfinite(lam_op), lam_op.real, -np.inf), axis=1)
     k = np.nanargmax(np.where(np.isfinite(lam_probe), lam_probe.real, -np.inf), axis=1)
@@ -388,7 +481,8 @@ def analyze_batch(evaluator: StabilityEvaluator, grid: np.ndarray | None = None)
     ref = np.where(found, th, wn if (np.isfinite(wn) and lo <= wn <= hi) else hi)
     _, _, gamma, locked = evaluator.coefficients(ref[:, None], wn)
     _, _, _, locked_grid = evaluator.coefficients(grid, wn)
-    slip_possible = model.form.slip_criterion != "none"
+    slip_possible = model.form.slip_criterion != "none" and len(model.couplings) > 0
+    ecc, amp = _x0_implied(evaluator, np.where(found, th, model.max_operating_speed_rad_s))
     results = []
     for i in range(S):
         if found[i]:
@@ -405,9 +499,12 @@ def analyze_batch(evaluator: StabilityEvaluator, grid: np.ndarray | None = None)
             min_log_decrement=float(min_logdec[i]),
             growth_at_operating_1_per_s=float(growth_op[i]),
             status=status,
-            evaluations=int(search.evaluations[i]) + 2,
+            evaluations=int(search.evaluations[i] + probes[i]),
             scan_speeds_rad_s=grid,
             scan_growth_1_per_s=search.growth_1_per_s[i],
+            first_forward_log_dec=float(first_forward[i]),
+            x0_implied_eccentricity_m=tuple(float(x) for x in ecc[i]),
+            x0_amplitude_m=tuple(float(x) for x in amp[i]),
         ))
     return results
 
@@ -416,7 +513,7 @@ def analyze(evaluator: StabilityEvaluator, grid: np.ndarray | None = None) -> St
     """:func:`analyze_batch` for a single-sample evaluator."""
     if len(evaluator.ops) != 1:
         raise ValueError(f"analyze takes a single-sample evaluator; this one has {len(evaluator.ops)} samples: use analyze_batch")
-    return analyze_batch(evaluator, grid)[0]
+    return analyze_batch(evaluator, grid, ThresholdShortcuts(exhaustive=True))[0]
 
 
 def mode_report(evaluator: StabilityEvaluator, speed_rad_s: float, n_modes: int = 6):

@@ -12,13 +12,31 @@ the eigenvalue. The equation of motion (Eq. 53 written in complex form) is
 
     M q'' + (C + C_r(Ω) − iΩ G) q' + (K − i Q − iΩ C_r(Ω)) q = 0
 
-where C_r collects the rotating (internal) damping of the spline couplings. A rotating damper c
-acting on a relative displacement in the rotating frame gives the fixed-frame force
-−c (q' − iΩ q): the −iΩ C_r term is the paper's cross-coupled stiffness K12 = −K21 = Ω CL,
-K45 = −K54 = Ω CA (Eqs. 33–34), with the sign that destabilises forward whirl above the
-critical speed (checked against the Jeffcott closed form in the tests). Q collects the
+where C_r collects the rotating (internal) damping of the spline couplings and of the shaft
+material. A rotating damper c acting on a relative displacement in the rotating frame gives the
+fixed-frame force −c (q' − iΩ q): the −iΩ C_r term is the paper's cross-coupled stiffness
+K12 = −K21 = Ω CL, K45 = −K54 = Ω CA (Eqs. 33–34), with the sign that destabilises forward whirl
+above the critical speed (checked against the Jeffcott closed form in the tests). Q collects the
 cross-coupled stiffness elements kxy = −kyx = q (API 617 level-I style); kxy = q gives
 F = i q w, i.e. −iq in the stiffness.
+
+Sign of the lateral cross term. Eqs. 46d and 48d of the paper print the lateral cross-coupled
+stiffness of the coupling element with the sign opposite to Eqs. 33 and 59; the code follows
+Eqs. 33 and 59 (K12 = +Ω CL), the sign a rotating damper has (the Jeffcott check of the tests
+fails with the other one: the rotor would be stabilised above the critical speed).
+
+Shaft internal damping (not in the paper; Genta, *Dynamics of Rotating Systems*, §4.7, and
+Zorzi & Nelson, J. Eng. Power 99 (1977) 71–76). Each beam element may carry
+
+* viscous (Kelvin–Voigt) damping σ = E (ε + η_v ε'): a rotating damping C_r = η_v K_e of the
+  element's bending stiffness K_e (``internal_damping_s`` = η_v, a retardation time in s);
+* hysteretic damping with loss factor η: in the rotating frame the element's stiffness is
+  K_e (1 + iη sgn ω_r) for whirl at ω_r relative to the shaft, i.e. in the fixed frame the term
+  +iη sgn(ω − Ω) K_e q in the stiffness, ω the whirl frequency (Im λ). The equation is linear
+  on either side of ω = Ω: :class:`StateBasis` carries the term once, and the eigenvalues are
+  those of the matrix with sgn = +1 whose Im λ > Ω together with those of sgn = −1 whose
+  Im λ < Ω (exact for the hysteretic model; a mode exactly at ω = Ω, synchronous whirl, feels
+  no hysteretic damping).
 
 Every element is a frozen dataclass; :func:`assemble` returns an explicit :class:`RotorMatrices`
 object that the caller holds. Nothing is cached.
@@ -69,8 +87,14 @@ class BeamElement:
     shear_modulus_Pa: float
     density_kg_per_m3: float
     shear_coefficient: float
+    internal_damping_s: float = 0.0
+    loss_factor: float = 0.0
 
     def __post_init__(self) -> None:
+        for name in ("internal_damping_s", "loss_factor"):
+            value = getattr(self, name)
+            if not np.isfinite(value) or value < 0:
+                raise ValueError(f"beam element {name} must be >= 0, got {value!r}")
         for name in ("length_m", "outer_diameter_m", "youngs_modulus_Pa", "shear_modulus_Pa", "density_kg_per_m3", "shear_coefficient"):
             value = getattr(self, name)
             if not np.isfinite(value) or value <= 0:
@@ -278,10 +302,21 @@ class RotorMatrices:
     coupling_lateral_stiffness: tuple[np.ndarray, ...]
     coupling_angular_stiffness: tuple[np.ndarray, ...]
     transform: np.ndarray
+    rotating_damping: np.ndarray | None = None
+    hysteretic_stiffness: np.ndarray | None = None
 
     @property
     def n(self) -> int:
         return self.mass.shape[0]
+
+    @property
+    def rotating(self) -> np.ndarray:
+        """C_r of the shaft material (viscous internal damping), zeros when there is none."""
+        return np.zeros_like(self.mass) if self.rotating_damping is None else self.rotating_damping
+
+    @property
+    def has_hysteretic(self) -> bool:
+        return self.hysteretic_stiffness is not None and bool(np.any(self.hysteretic_stiffness))
 
     def project(self, basis: np.ndarray) -> "RotorMatrices":
         """Galerkin projection q = basis @ eta onto a reduced basis (columns)."""
@@ -298,6 +333,8 @@ class RotorMatrices:
             coupling_lateral_stiffness=tuple(p(a) for a in self.coupling_lateral_stiffness),
             coupling_angular_stiffness=tuple(p(a) for a in self.coupling_angular_stiffness),
             transform=self.transform @ b,
+            rotating_damping=None if self.rotating_damping is None else p(self.rotating_damping),
+            hysteretic_stiffness=None if self.hysteretic_stiffness is None else p(self.hysteretic_stiffness),
         )
 
     def speed_terms(self, damper: np.ndarray | None = None, cross: tuple[np.ndarray, ...] | None = None):
@@ -305,15 +342,17 @@ class RotorMatrices:
         coefficient of :func:`term_coefficients`: Ω, CL_k, CA_k, Ω·CL_k, Ω·CA_k, c_sfd, q_j.
 
         This is the one place where the signs of the complex equation of motion are written:
-        gyroscopic −iΩG q', rotating damping CL·P q' with its cross-coupling −iΩ·CL·P q
-        (K12 = −K21 = Ω CL, Eqs. 33–34), SFD damping c·P q', cross-coupled stiffness −i q P q.
+        gyroscopic −iΩG q' with the cross-coupling −iΩ C_r q of the shaft's rotating damping
+        (whose C_r q' is in the constant part), rotating damping CL·P q' with its cross-coupling
+        −iΩ·CL·P q (K12 = −K21 = Ω CL, Eqs. 33–34), SFD damping c·P q', cross-coupled stiffness
+        −i q P q.
         ``damper`` (unit SFD projector) and ``cross`` (unit Q projectors) default to none and to
         this object's own ``cross_coupling`` matrix.
         """
         zero = np.zeros((self.n, self.n))
         damper = zero if damper is None else damper
         cross = (self.cross_coupling,) if cross is None else cross
-        terms = [(-1j * self.gyroscopic, zero)]
+        terms = [(-1j * self.gyroscopic, -1j * self.rotating)]
         terms += [(P, zero) for P in self.coupling_lateral]
         terms += [(P, zero) for P in self.coupling_angular]
         terms += [(zero, -1j * P) for P in self.coupling_lateral]
@@ -341,7 +380,7 @@ class RotorMatrices:
         ca = np.asarray(angular_damping, dtype=float).reshape(speed.size, -1)
         coef = term_coefficients(speed, cl, ca, np.zeros(speed.size), np.ones((speed.size, 1)))
         terms = self.speed_terms()
-        C = self.damping + np.einsum("nt,tij->nij", coef, np.array([c for c, _ in terms]))
+        C = self.damping + self.rotating + np.einsum("nt,tij->nij", coef, np.array([c for c, _ in terms]))
         K = self.stiffness + np.einsum("nt,tij->nij", coef, np.array([k for _, k in terms]))
         return C, K
 
@@ -368,6 +407,7 @@ class StateBasis:
 
     constant: np.ndarray  # (2n, 2n)
     terms: np.ndarray  # (n_terms, 2n, 2n), complex
+    hysteretic: np.ndarray | None = None  # (2n, 2n): the +iηK_e term for sgn(ω − Ω) = +1
 
     @classmethod
     def from_matrices(cls, m: RotorMatrices, damper: np.ndarray | None = None,
@@ -381,13 +421,79 @@ class StateBasis:
             D[:n, n:] = -minv @ k_part
             return D
 
-        const = block(m.damping, m.stiffness)
+        const = block(m.damping + m.rotating, m.stiffness)
         const[n:, :n] = np.eye(n)
-        return cls(const, np.array([block(c, k) for c, k in m.speed_terms(damper, cross)]))
+        hyst = block(np.zeros((n, n)), 1j * m.hysteretic_stiffness) if m.has_hysteretic else None
+        return cls(const, np.array([block(c, k) for c, k in m.speed_terms(damper, cross)]), hyst)
 
-    def state_matrices(self, speed, cl, ca, c_sfd, q) -> np.ndarray:
-        """D for rows of (speed (N,), CL (N, nc), CA (N, nc), c_sfd (N,), q (N, nq))."""
-        return self.constant + np.einsum("nt,tij->nij", term_coefficients(speed, cl, ca, c_sfd, q), self.terms)
+    def state_matrices(self, speed, cl, ca, c_sfd, q, hysteretic_sign: float = 0.0) -> np.ndarray:
+        """D for rows of (speed (N,), CL (N, nc), CA (N, nc), c_sfd (N,), q (N, nq)); the
+        hysteretic term enters with ``hysteretic_sign`` = sgn(ω − Ω) (see the module docstring)."""
+        D = self.constant + np.einsum("nt,tij->nij", term_coefficients(speed, cl, ca, c_sfd, q), self.terms)
+        if self.hysteretic is not None and hysteretic_sign:
+            D = D + hysteretic_sign * self.hysteretic
+        return D
+
+    def eigenvalues(self, speed, cl, ca, c_sfd, q) -> np.ndarray:
+        """Eigenvalues of D for each row, (N, 2n) — or (N, 4n) padded with NaN when the rotor has
+        hysteretic damping: the eigenvalues of sgn = +1 with Im λ > Ω and of sgn = −1 with
+        Im λ ≤ Ω (the module docstring)."""
+        if self.hysteretic is None:
+            return checked_eigvals(self.state_matrices(speed, cl, ca, c_sfd, q), speed)
+        speed = np.asarray(speed, dtype=float)
+        up = checked_eigvals(self.state_matrices(speed, cl, ca, c_sfd, q, +1.0), speed)
+        down = checked_eigvals(self.state_matrices(speed, cl, ca, c_sfd, q, -1.0), speed)
+        s = speed[:, None]
+        return np.concatenate([np.where(up.imag > s, up, np.nan), np.where(down.imag <= s, down, np.nan)], axis=1)
+
+
+class UntrustedEigenvalues(ValueError):
+    """An eigenvalue problem whose result cannot be trusted (non-finite matrix or eigenvalues,
+    a trace residual, or eigenvalues below the round-off of the matrix); the message says which."""
+
+
+#: Largest ‖D‖_F trusted: K/M of a real rotor stays below about 1e24 1/s² (1e12 N/m on 1e-12 kg);
+#: far beyond it the matrix holds a value of absurd magnitude and its low modes are round-off.
+MAX_STATE_NORM = 1e40
+
+
+def checked_eigvals(D: np.ndarray, speed_rad_s=None) -> np.ndarray:
+    """``np.linalg.eigvals`` of a stack of state matrices (N, m, m), with a sanity check.
+
+    A row is refused (:class:`UntrustedEigenvalues`, naming the speed) when D or its
+    eigenvalues are not finite, when ‖D‖_F exceeds :data:`MAX_STATE_NORM` (an input of absurd
+    magnitude: the low modes would be round-off), or when Σλ differs from tr D by more than
+    1e-8 (Σ|λ| + ‖D‖_F·ε·m) (a failed solve). The check costs a norm and a trace per matrix.
+    """
+    def where(i):
+        if speed_rad_s is None:
+            return f"row {i}"
+        return f"{float(np.ravel(speed_rad_s)[i]):.6g} rad/s"
+
+    finite = np.isfinite(D).all(axis=(1, 2))
+    if not finite.all():
+        raise UntrustedEigenvalues(f"state matrix at {where(int(np.flatnonzero(~finite)[0]))} is not finite "
+                                   "(an input of absurd magnitude?)")
+    with np.errstate(over="ignore", invalid="ignore"):
+        norm = np.linalg.norm(D, axis=(1, 2))
+    big = ~(norm <= MAX_STATE_NORM)
+    if big.any():
+        i = int(np.flatnonzero(big)[0])
+        raise UntrustedEigenvalues(f"state matrix at {where(i)} has norm {norm[i]:.3g}, beyond the {MAX_STATE_NORM:g} "
+                                   "any rotor reaches (an input of absurd magnitude?)")
+    try:
+        lam = np.linalg.eigvals(D)
+    except np.linalg.LinAlgError as exc:
+        raise UntrustedEigenvalues(f"eigenvalue solve failed: {exc}") from None
+    with np.errstate(over="ignore", invalid="ignore"):
+        mag = np.abs(lam).sum(axis=1) + norm * np.finfo(float).eps * D.shape[-1]
+        residual = np.abs(lam.sum(axis=1) - np.einsum("nii->n", D))
+    bad = ~np.isfinite(lam).all(axis=1) | ~(residual <= 1e-8 * mag)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise UntrustedEigenvalues(f"eigenvalues at {where(i)} not trusted: Σλ differs from tr D by {residual[i]:.3g} "
+                                   f"against Σ|λ| = {mag[i]:.3g} 1/s")
+    return lam
 
 
 def _constraint_transform(rotor: Rotor, rigid: tuple[bool, ...]) -> np.ndarray:
@@ -429,13 +535,18 @@ def assemble(rotor: Rotor, rigid_couplings: tuple[bool, ...] | None = None) -> R
     G = np.zeros((n, n))
     C = np.zeros((n, n))
     Q = np.zeros((n, n))
+    Cr = np.zeros((n, n))
+    H = np.zeros((n, n))
     for beam in rotor.beams:
         if beam.node + 1 >= rotor.n_nodes or beam.node < 0:
             raise ValueError(f"beam element at node {beam.node} is outside the {rotor.n_nodes} nodes")
         idx = np.ix_(beam.dofs, beam.dofs)
+        Ke = beam.stiffness()
         M[idx] += beam.mass()
-        K[idx] += beam.stiffness()
+        K[idx] += Ke
         G[idx] += beam.gyroscopic()
+        Cr[idx] += beam.internal_damping_s * Ke
+        H[idx] += beam.loss_factor * Ke
     for disk in rotor.disks:
         M[lateral_dof(disk.node), lateral_dof(disk.node)] += disk.mass_kg
         M[tilt_dof(disk.node), tilt_dof(disk.node)] += disk.diametral_inertia_kg_m2
@@ -458,7 +569,8 @@ def assemble(rotor: Rotor, rigid_couplings: tuple[bool, ...] | None = None) -> R
         ang.append(pa)
         klat.append(link.lateral_stiffness_N_per_m * pl * (not is_rigid))
         kang.append(link.angular_stiffness_N_m_per_rad * pa * (not is_rigid))
-    full = RotorMatrices(M, K, G, C, Q, tuple(lat), tuple(ang), tuple(klat), tuple(kang), np.eye(n))
+    full = RotorMatrices(M, K, G, C, Q, tuple(lat), tuple(ang), tuple(klat), tuple(kang), np.eye(n),
+                         Cr if Cr.any() else None, H if H.any() else None)
     if any(rigid):
         T = _constraint_transform(rotor, rigid)
         full = full.project(T)

@@ -63,6 +63,8 @@ __all__ = [
     "gas_volume_fraction",
     "mixture_damping",
     "sfd_damping",
+    "peak_dynamic_pressure",
+    "flooded_film",
 ]
 
 
@@ -392,3 +394,39 @@ def sfd_damping(
     p_film = absolute_film_pressure(supply_pressure_gauge_Pa, ambient_pressure_Pa)
     beta = gas_volume_fraction(p_film, reference_gas_fraction, p0, vapour_pressure_Pa)
     return mixture_damping(short_bearing_damping(geometry, viscosity_Pa_s), beta)
+
+
+def peak_dynamic_pressure(geometry: SFDGeometry, viscosity_Pa_s: ArrayLike, whirl_rad_s: ArrayLike,
+                          orbit_eccentricity_ratio: ArrayLike) -> FloatOrArray:
+    """Peak dynamic (squeeze) pressure of the short-bearing film on a centred circular orbit, Pa.
+
+    From the short-bearing pressure p = (6 mu / h^3)(dh/dt)(z^2 - L^2/4) with h = c(1 + eps cos t)
+    and dh/dt = -c eps w sin t, at mid-land z = 0::
+
+        p_dyn = (3/2) mu w eps L^2 / c^2 * max_t |sin t| / (1 + eps cos t)^3
+
+    (about 1.5 mu w eps L^2 / c^2 for a small orbit; Zeidan, San Andres & Vance 1996, §"film
+    cavitation"). The maximum over t is taken on a 1-degree grid.
+    """
+    mu = _viscosity(viscosity_Pa_s)
+    eps = np.asarray(orbit_eccentricity_ratio, dtype=float)
+    t = np.radians(np.arange(0.0, 360.0, 1.0))
+    shape = np.broadcast(eps, mu).shape
+    e = np.reshape(np.broadcast_to(eps, shape), shape + (1,))
+    factor = np.max(np.abs(np.sin(t)) / (1 + e * np.cos(t)) ** 3, axis=-1)
+    w = np.asarray(whirl_rad_s, dtype=float)
+    L, c = np.asarray(geometry.land_length_m), np.asarray(geometry.radial_clearance_m)
+    return _out(1.5 * mu * w * eps * L**2 / c**2 * factor)
+
+
+def flooded_film(geometry: SFDGeometry, viscosity_Pa_s: ArrayLike, supply_pressure_gauge_Pa: ArrayLike,
+                 whirl_rad_s: ArrayLike, orbit_eccentricity_ratio: ArrayLike):
+    """True where the damper runs a full (2pi) film: the gauge supply pressure is at least the
+    peak dynamic pressure (:func:`peak_dynamic_pressure`), so the film pressure nowhere falls
+    below ambient and no air is drawn in (the design rule for open-ended dampers: Zeidan,
+    San Andres & Vance 1996; San Andres 2010, Notes 13). Otherwise the film cavitates (pi film).
+    An unsupplied damper (0 Pa gauge) is cavitated for any orbit > 0; a vanishing orbit (the
+    linear limit) never cavitates."""
+    supply = np.asarray(supply_pressure_gauge_Pa, dtype=float)
+    p_dyn = peak_dynamic_pressure(geometry, viscosity_Pa_s, whirl_rad_s, orbit_eccentricity_ratio)
+    return supply >= p_dyn

@@ -9,7 +9,13 @@ The model-form choices the paper leaves open (``../shared/paper_notes.md`` §2, 
 ``damping_law``
     ``"coulomb"``: the paper's friction damping, CL = 2μT/(rπωδ0cos²φ) (Eq. 26) and
     CA = μTb/(2rπωα0cos²φ) (Eq. 31), ω = |Ω − wn|. ``"viscous"``: constant coefficients given in
-    the rig (measured coefficients, and the closed-form checks).
+    the rig (measured coefficients, elastomer or oil-film couplings, the closed-form checks). A
+    coupling may set its own ``damping_law`` (:attr:`SplineCoupling.damping_law`); the model's is
+    the default. A viscous coupling has no Coulomb slip: the slip criterion does not lock it
+    (its γ is reported as 0).
+
+    Eq. 23 (work per cycle 4Fδ0 of a reciprocating slip) and Eq. 25 (a circular orbit) differ by
+    π/2 in the energy they equate; Eq. 26 is implemented as printed, which is the Eq. 23 reading.
 ``amplitude_law``
     ``"clearance"``: δ0 = clearance + lateral tooth deformation and α0 = atan(2cr/l) + angular
     tooth deformation (Eq. 32, §2.2). ``"X0"``: the amplitude is the relative response X0 of the
@@ -107,6 +113,7 @@ class SplineCoupling:
         the paper).
     viscous_lateral_damping_N_s_per_m, viscous_angular_damping_N_m_s_per_rad : constant
         coefficients for the ``viscous`` damping law.
+    damping_law : this coupling's damping law, or None for the model's (``ModelForm.damping_law``).
     """
 
     name: str
@@ -126,9 +133,12 @@ class SplineCoupling:
     angular_amplitude_offset_rad: float = 0.0
     viscous_lateral_damping_N_s_per_m: float = 0.0
     viscous_angular_damping_N_m_s_per_rad: float = 0.0
+    damping_law: str | None = None
 
     def __post_init__(self) -> None:
         where = f"couplings.{self.name}"
+        if self.damping_law is not None:
+            _choice(f"{where}.damping_law", self.damping_law, DAMPING_LAWS)
         if int(self.teeth) != self.teeth or self.teeth < 3:
             raise ValueError(f"{where}.teeth must be an integer >= 3 (Eq. 15), got {self.teeth!r}")
         positive = ("lateral_stiffness_N_per_m", "angular_stiffness_N_m_per_rad", "pitch_radius_m", "face_width_m",
@@ -158,6 +168,10 @@ class SplineCoupling:
 
     def with_(self, **changes) -> "SplineCoupling":
         return replace(self, **changes)
+
+    def law(self, form: "ModelForm") -> str:
+        """The damping law that applies to this coupling."""
+        return self.damping_law or form.damping_law
 
 
 # --- stiffness (Eqs. 15, 21) ---------------------------------------------------------------
@@ -319,9 +333,11 @@ def friction_coefficients(
     gamma = np.where(np.isnan(gamma), np.inf, gamma)  # zero limit (e.g. Ω = wn under "speed"): locked
     locked = np.zeros(shape, dtype=bool) if form.slip_criterion == "none" else gamma >= 1.0
 
-    if form.damping_law == "viscous":
+    if coupling.law(form) == "viscous":
+        # No Coulomb slip in a viscous coupling: never locked, γ reported as 0.
         cl = np.full(shape, coupling.viscous_lateral_damping_N_s_per_m)
         ca = np.full(shape, coupling.viscous_angular_damping_N_m_s_per_rad)
+        return FrictionCoefficients(cl, ca, np.zeros(shape), np.zeros(shape, dtype=bool))
     else:
         d0 = lateral_amplitude(coupling, torque, clearance_m)
         a0 = angular_amplitude(coupling, torque, clearance_m)
@@ -340,3 +356,33 @@ def friction_coefficients(
     cl = np.where(locked, 0.0, cl)
     ca = np.where(locked, 0.0, ca)
     return FrictionCoefficients(cl, ca, gamma, locked)
+
+
+def x0_implied_state(coupling: SplineCoupling, form: ModelForm, mu, torque_Nm, speed_rad_s, reference_speed_rad_s):
+    """What the empirical X0 amplitude law implies at a speed: the relative eccentricity e (m) of
+    the two spline halves for which Eq. 72's right side equals the slip threshold, and the
+    relative amplitude X0 (m, Eq. 71) of the halves with that e and the sample's γ.
+
+    Under the ``speed`` criterion e is the rig's relative eccentricity (not implied); otherwise it
+    is the e that makes the constant slip threshold (0.48 N·m in the paper) the Eq. 72 limit at
+    this speed — on the reference rig a few millimetres, far above any real misalignment or the
+    clearance, with X0 of nanometres: the law reproduces the paper's trends as an empirical law,
+    not through plausible physical amplitudes. NaN for a coupling that is not Coulomb under X0.
+    """
+    speed = np.asarray(speed_rad_s, dtype=float)
+    ref = np.asarray(reference_speed_rad_s, dtype=float)
+    shape = np.broadcast(np.asarray(mu), np.asarray(torque_Nm), speed, ref).shape
+    if coupling.law(form) != "coulomb" or form.amplitude_law != "X0":
+        nan = np.full(shape, np.nan)
+        return nan, nan
+    omega = omega_in_unit(np.maximum(np.abs(speed - ref), form.omega_floor_rad_s), form.omega_unit)
+    if form.slip_criterion == "speed":
+        e = np.full(shape, coupling.relative_eccentricity_m)
+        limit = slip_limit_Nm(coupling, speed, omega)
+    else:
+        limit = coupling.slip_threshold_Nm
+        e = np.broadcast_to(eccentricity_for_slip_limit(coupling, limit, np.maximum(speed, 1e-6), omega), shape)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        gamma = np.broadcast_to(friction_torque_ratio(mu, torque_Nm, limit), shape)
+    x0 = np.where(gamma < 1, relative_amplitude_X0(coupling, speed, np.clip(gamma, 0, form.gamma_max), e), 0.0)
+    return np.asarray(e, dtype=float), np.asarray(x0, dtype=float)

@@ -12,16 +12,19 @@ from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
+import scipy.linalg
 from scipy.optimize import brentq, minimize_scalar
 
-from uqspline.physics.rotor import RotorMatrices
+from uqspline.physics.rotor import RotorMatrices, StateBasis
 
 
 def eigenvalues(matrices: RotorMatrices, speed_rad_s, lateral_damping, angular_damping) -> np.ndarray:
     """Eigenvalues of D (Eq. 58) at a batch of speeds, shape (S, 2n), sorted by imaginary part."""
-    D = matrices.state_matrices(speed_rad_s, lateral_damping, angular_damping)
-    lam = np.linalg.eigvals(D)
-    order = np.argsort(lam.imag, axis=-1)
+    speed = np.atleast_1d(np.asarray(speed_rad_s, dtype=float))
+    cl = np.asarray(lateral_damping, dtype=float).reshape(speed.size, -1)
+    ca = np.asarray(angular_damping, dtype=float).reshape(speed.size, -1)
+    lam = StateBasis.from_matrices(matrices).eigenvalues(speed, cl, ca, np.zeros(speed.size), np.ones((speed.size, 1)))
+    order = np.argsort(np.where(np.isfinite(lam), lam.imag, np.inf), axis=-1)
     return np.take_along_axis(lam, order, axis=-1)
 
 
@@ -40,6 +43,18 @@ def log_decrement(lam) -> np.ndarray:
     lam = np.asarray(lam)
     with np.errstate(divide="ignore", invalid="ignore"):
         return np.where(np.abs(lam.imag) > 0, -2 * np.pi * lam.real / np.abs(lam.imag), np.inf)
+
+
+def bounded_log_decrement(lam) -> np.ndarray:
+    """δ̃ = −2π Re λ / max(|Im λ|, |Re λ|): the log decrement of an underdamped mode
+    (|Re λ| < |Im λ|), ±2π for an overdamped one, with the sign of −Re λ always — so a
+    non-oscillating unstable mode (a divergence) still counts as negative, and the smallest δ̃
+    over all modes is negative exactly when some mode grows. NaN where λ is NaN."""
+    lam = np.asarray(lam)
+    scale = np.maximum(np.abs(lam.imag), np.abs(lam.real))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        value = np.where(scale > 0, -2 * np.pi * lam.real / np.where(scale > 0, scale, 1.0), 0.0)
+    return np.where(np.isfinite(lam), value, np.nan)
 
 
 def damping_ratio(lam) -> np.ndarray:
@@ -70,10 +85,31 @@ def forward_frequencies(matrices: RotorMatrices, speed_rad_s) -> np.ndarray:
     return w[:, n:]  # the n largest imaginary parts are the forward branches
 
 
+def _synchronous_critical_speed(matrices: RotorMatrices) -> float | None:
+    """The first Ω at which the undamped gyroscopic rotor has a forward mode whirling at Ω: the
+    smallest Ω where K − Ω²(M − G) is singular, 1/√ν_max of the pencil (M − G) v = ν K v (inf when
+    ν_max ≤ 0). Below it every forward whirl frequency exceeds Ω (``docs/evaluation.md``, Theorem
+    2), so it is the first root of ω₁(Ω) = Ω. None when K is not positive definite or a matrix
+    not real symmetric (the root search of :func:`first_critical_speed` then decides)."""
+    M, K, G = (np.asarray(a) for a in (matrices.mass, matrices.stiffness, matrices.gyroscopic))
+    if any(np.iscomplexobj(a) or not np.allclose(a, a.T, rtol=0, atol=1e-12 * np.abs(a).max(initial=1e-300))
+           for a in (M, K, G)):
+        return None
+    try:
+        nu = scipy.linalg.eigh(M - G, K, eigvals_only=True)
+    except np.linalg.LinAlgError:  # K not positive definite
+        return None
+    nu_max = float(nu.max())
+    return float("inf") if nu_max <= 0 else float(1.0 / np.sqrt(nu_max))
+
+
 def first_critical_speed(matrices: RotorMatrices, upper_rad_s: float, xtol_rad_s: float = 1e-4) -> float:
     """First critical speed (rad/s): where the first forward whirl frequency equals Ω (Campbell
     diagram, §2.3.4), from the undamped gyroscopic rotor without friction terms (the paper finds it
     independent of μ and of the external damping). NaN if above ``upper_rad_s``."""
+    exact = _synchronous_critical_speed(matrices)
+    if exact is not None:
+        return exact if exact <= upper_rad_s else float("nan")
     f = lambda s: forward_frequencies(matrices, s)[0, 0] - s  # noqa: E731
     at_rest = float(forward_frequencies(matrices, 0.0)[0, 0])
     if at_rest <= 0:
@@ -115,6 +151,20 @@ class ThresholdSearch:
     evaluations: np.ndarray
 
 
+def _illinois_step(growth_rows, rows, idx, c, a, b, ga, gb, side, evals):
+    """Evaluate the rows ``idx`` at ``c`` and update their brackets in place: c becomes the new b
+    where positive, the new a otherwise; the kept end's value is halved when the same end is kept
+    twice (Illinois)."""
+    gc = growth_rows(c[:, None], rows[idx])[:, 0]
+    evals[rows[idx]] += 1
+    pos = gc > 0
+    ib, ia = idx[pos], idx[~pos]
+    ga[ib] = np.where(side[ib] == 1, 0.5 * ga[ib], ga[ib])
+    b[ib], gb[ib], side[ib] = c[pos], gc[pos], 1
+    gb[ia] = np.where(side[ia] == -1, 0.5 * gb[ia], gb[ia])
+    a[ia], ga[ia], side[ia] = c[~pos], gc[~pos], -1
+
+
 def _illinois(growth_rows, rows, a, b, ga, gb, xtol, evals, max_iter=60):
     """Vectorised Illinois (modified regula falsi) on brackets [a, b] with ga < 0 < gb, for all
     rows at once (one batched growth call per iteration). A bisection step is taken whenever an
@@ -133,17 +183,21 @@ def _illinois(growth_rows, rows, a, b, ga, gb, xtol, evals, max_iter=60):
         slow = (b[idx] - a[idx]) > 0.5 * width[idx]
         c = np.where(slow | (c <= a[idx]) | (c >= b[idx]), 0.5 * (a[idx] + b[idx]), c)
         width[idx] = b[idx] - a[idx]
-        gc = growth_rows(c[:, None], rows[idx])[:, 0]
-        evals[rows[idx]] += 1
-        pos = gc > 0
-        # c becomes the new b where positive, the new a otherwise; halve the kept end's value
-        # when the same end is kept twice (Illinois).
-        ib, ia = idx[pos], idx[~pos]
-        ga[ib] = np.where(side[ib] == 1, 0.5 * ga[ib], ga[ib])
-        b[ib], gb[ib], side[ib] = c[pos], gc[pos], 1
-        gb[ia] = np.where(side[ia] == -1, 0.5 * gb[ia], gb[ia])
-        a[ia], ga[ia], side[ia] = c[~pos], gc[~pos], -1
+        _illinois_step(growth_rows, rows, idx, c, a, b, ga, gb, side, evals)
     return b
+
+
+def _brent_peak(growth_rows, i, a, b, xtol, evals):
+    """Maximise the growth of sample ``i`` on [a, b] (bounded Brent): (speed, growth)."""
+    count = [0]
+
+    def neg(s):
+        count[0] += 1
+        return -float(growth_rows(np.array([[s]]), np.array([i]))[0, 0])
+
+    res = minimize_scalar(neg, bounds=(a, b), method="bounded", options={"xatol": xtol})
+    evals[i] += count[0]
+    return float(res.x), -float(res.fun)
 
 
 def find_thresholds(
@@ -152,6 +206,10 @@ def find_thresholds(
     n_rows: int,
     xtol_rad_s: float = 0.01,
     refine_local_maxima: int = 4,
+    exhaustive: bool = True,
+    first_needed: np.ndarray | None = None,
+    lazy_scan: bool = True,
+    batched_refinement: bool = True,
 ) -> ThresholdSearch:
     """Lowest speed in the grid where the largest real part turns positive, for many samples.
 
@@ -169,8 +227,21 @@ def find_thresholds(
     A band narrower than the grid step that leaves no local maximum in the sampled growth can be
     missed: the grid step is the resolution (the caller adds points where bands are expected,
     around the critical speed where the Coulomb terms are singular).
+
+    ``exhaustive`` False solves only what the answer needs (:func:`_lazy_thresholds`): the grid
+    in chunks, stopping at each sample's first positive point; no grid point below
+    ``first_needed[i]`` − 2 (points the caller proved stable, :mod:`.stability_bounds`) and no
+    local maximum whose two intervals lie below ``first_needed[i]``; the local maxima refined by
+    a golden-section search batched over samples that stops at the first positive growth.
+    Unevaluated entries of ``growth_1_per_s`` are NaN. ``lazy_scan`` False scans the whole rest
+    of the grid in one call; ``batched_refinement`` False refines each local maximum by bounded
+    Brent, one sample at a time (both for measuring what each shortcut gains).
     """
     grid = np.unique(np.asarray(grid_rad_s, dtype=float))
+    if not exhaustive:
+        first_needed = np.zeros(n_rows, dtype=int) if first_needed is None else np.asarray(first_needed, dtype=int)
+        return _lazy_thresholds(growth_rows, grid, n_rows, xtol_rad_s, refine_local_maxima, first_needed,
+                                lazy_scan, batched_refinement)
     rows_all = np.arange(n_rows)
     g = np.asarray(growth_rows(np.broadcast_to(grid, (n_rows, grid.size)), rows_all), dtype=float)
     evals = np.full(n_rows, grid.size, dtype=int)
@@ -190,20 +261,142 @@ def find_thresholds(
             lo_b[i], hi_b[i], g_lo[i], g_hi[i] = grid[first - 1], grid[first], gi[first - 1], gi[first]
         peaks = [j for j in range(1, min(first, grid.size - 1)) if gi[j] >= gi[j - 1] and gi[j] >= gi[j + 1]]
         for j in peaks[:refine_local_maxima]:
-            count = [0]
-
-            def neg(s, i=i, count=count):
-                count[0] += 1
-                return -float(growth_rows(np.array([[s]]), np.array([i]))[0, 0])
-
-            res = minimize_scalar(neg, bounds=(grid[j - 1], grid[j + 1]), method="bounded", options={"xatol": xtol_rad_s})
-            evals[i] += count[0]
-            if -res.fun > 0:
-                lo_b[i], hi_b[i], g_lo[i], g_hi[i] = grid[j - 1], float(res.x), gi[j - 1], -res.fun
+            x, gx = _brent_peak(growth_rows, i, grid[j - 1], grid[j + 1], xtol_rad_s, evals)
+            if gx > 0:
+                lo_b[i], hi_b[i], g_lo[i], g_hi[i] = grid[j - 1], x, gi[j - 1], gx
                 break
     todo = np.flatnonzero(np.isnan(speed) & np.isfinite(lo_b))
     if todo.size:
         speed[todo] = _illinois(growth_rows, todo, lo_b[todo], hi_b[todo], g_lo[todo], g_hi[todo], xtol_rad_s, evals)
+    return ThresholdSearch(speed, grid, g, evals)
+
+
+SCAN_CHUNK = 6  # grid points per sample and batched call of the lazy scan
+_GOLDEN = (np.sqrt(5.0) - 1.0) / 2.0
+
+
+def _secant_bracket(growth_rows, rows, a, b, ga, gb, xtol, evals, max_iter=60):
+    """Shrink brackets [a, b] (ga ≤ 0 < gb) to width ≤ ``xtol``, vectorised over rows: Illinois
+    steps kept at least 0.45·xtol inside the bracket (Dekker's minimum step, so that a step
+    landing next to the root closes the bracket instead of creeping up to it), and a bisection
+    whenever two steps together failed to halve the width (the safeguard). Returns b."""
+    a, b, ga, gb = (np.array(x, dtype=float) for x in (a, b, ga, gb))
+    side = np.zeros(a.size, dtype=int)
+    widths = np.full((2, a.size), np.inf)  # the widths one and two steps ago
+    h = 0.45 * xtol
+    for _ in range(max_iter):
+        idx = np.flatnonzero((b - a) > xtol)
+        if not idx.size:
+            break
+        ai, bi, gai, gbi = a[idx], b[idx], ga[idx], gb[idx]
+        den = gbi - gai
+        c = np.where(den > 0, bi - gbi * (bi - ai) / np.where(den > 0, den, 1.0), 0.5 * (ai + bi))
+        c = np.where((bi - ai) > 0.5 * widths[1, idx], 0.5 * (ai + bi), np.clip(c, ai + h, bi - h))
+        widths[1, idx], widths[0, idx] = widths[0, idx], bi - ai
+        _illinois_step(growth_rows, rows, idx, c, a, b, ga, gb, side, evals)
+    return b
+
+
+def _lazy_scan(growth_rows, grid, start, chunk=SCAN_CHUNK):
+    """Growth at the grid from index ``start[i]`` on, in chunks batched over the samples still
+    scanning, until each sample's first positive point. Returns the growth (S, G) (NaN where not
+    evaluated), the index of the first positive point (G if none) and evaluations (S,)."""
+    S, G = start.size, grid.size
+    g = np.full((S, G), np.nan)
+    first = np.full(S, G)
+    evals = np.zeros(S, dtype=int)
+    pos = start.copy()
+    active = pos < G
+    while active.any():
+        rows = np.flatnonzero(active)
+        k = int(min(chunk, (G - pos[rows]).max()))
+        idx = np.minimum(pos[rows, None] + np.arange(k), G - 1)
+        vals = np.asarray(growth_rows(grid[idx], rows), dtype=float)
+        g[rows[:, None], idx] = vals
+        evals[rows] += np.minimum(k, G - pos[rows])  # a row's repeated last point is not its own work
+        hit = vals > 0
+        has = hit.any(axis=1)
+        first[rows[has]] = idx[has, np.argmax(hit[has], axis=1)]
+        pos[rows] += k
+        active[rows] = ~has & (pos[rows] < G)
+    return g, first, evals
+
+
+def _golden_peaks(growth_rows, a, b, rows, xtol, evals):
+    """Batched golden-section maximisation of the growth on [a, b] per row, stopped for a row
+    as soon as a positive growth is met. Returns (speed, growth) of the first positive point per
+    row, NaN where the maximum found is not positive."""
+    a, b = np.array(a, dtype=float), np.array(b, dtype=float)
+    x1, x2 = b - _GOLDEN * (b - a), a + _GOLDEN * (b - a)
+    f = np.asarray(growth_rows(np.stack([x1, x2], axis=1), rows), dtype=float)
+    evals[rows] += 2
+    f1, f2 = f[:, 0], f[:, 1]
+    hit_x = np.where(f1 > 0, x1, np.where(f2 > 0, x2, np.nan))
+    hit_g = np.where(f1 > 0, f1, np.where(f2 > 0, f2, np.nan))
+    active = np.isnan(hit_x) & ((b - a) > xtol)
+    while active.any():
+        i = np.flatnonzero(active)
+        left = f1[i] >= f2[i]  # the maximum lies in [a, x2]: drop (x2, b]
+        b[i] = np.where(left, x2[i], b[i])
+        a[i] = np.where(left, a[i], x1[i])
+        nx = np.where(left, b[i] - _GOLDEN * (b[i] - a[i]), a[i] + _GOLDEN * (b[i] - a[i]))
+        nf = np.asarray(growth_rows(nx[:, None], rows[i]), dtype=float)[:, 0]
+        evals[rows[i]] += 1
+        ox1, of1, ox2, of2 = x1[i], f1[i], x2[i], f2[i]
+        # left: [a, x2] keeps x1 as its upper point; right: [x1, b] keeps x2 as its lower point.
+        x1[i], f1[i] = np.where(left, nx, ox2), np.where(left, nf, of2)
+        x2[i], f2[i] = np.where(left, ox1, nx), np.where(left, of1, nf)
+        pos = nf > 0
+        hit_x[i[pos]], hit_g[i[pos]] = nx[pos], nf[pos]
+        active[i] = ~pos & ((b[i] - a[i]) > xtol)
+    return hit_x, hit_g
+
+
+def _lazy_thresholds(growth_rows, grid, n_rows, xtol, refine_local_maxima, first_needed, lazy_scan=True,
+                     batched_refinement=True) -> ThresholdSearch:
+    """:func:`find_thresholds` solving only what it must (see there)."""
+    G = grid.size
+    start = np.where(first_needed >= G, G, np.maximum(first_needed - 2, 0))
+    g, first, evals = _lazy_scan(growth_rows, grid, start, SCAN_CHUNK if lazy_scan else G)
+    speed = np.full(n_rows, np.nan)
+    lo_b, hi_b, g_lo, g_hi = (np.full(n_rows, np.nan) for _ in range(4))
+    at_start = (first < G) & (first == start)
+    speed[at_start & (first == 0)] = grid[0]
+    back = np.flatnonzero(at_start & (first > 0))  # a proven-stable point rounded positive: bracket from below
+    if back.size:
+        g[back, first[back] - 1] = growth_rows(grid[first[back] - 1][:, None], back)[:, 0]
+        evals[back] += 1
+    bracket = (first < G) & ~(at_start & (first == 0))
+    rows = np.flatnonzero(bracket)
+    lo_b[rows], hi_b[rows] = grid[first[rows] - 1], grid[first[rows]]
+    g_lo[rows], g_hi[rows] = g[rows, first[rows] - 1], g[rows, first[rows]]
+    # Interior local maxima below the first positive point, lowest first, that are not provably stable.
+    peaks = []
+    for i in range(n_rows):
+        top = min(first[i], G - 1)
+        j = np.arange(max(start[i] + 1, 1), top)
+        gi = g[i]
+        keep = j[(gi[j] >= gi[j - 1]) & (gi[j] >= gi[j + 1])] if j.size else j
+        peaks.append(keep[:refine_local_maxima] if np.isnan(speed[i]) else keep[:0])
+    open_ = np.ones(n_rows, dtype=bool)
+    for p in range(refine_local_maxima):
+        rows = np.flatnonzero([open_[i] and len(peaks[i]) > p for i in range(n_rows)])
+        if not rows.size:
+            break
+        j = np.array([peaks[i][p] for i in rows])
+        if batched_refinement:
+            x, gx = _golden_peaks(growth_rows, grid[j - 1], grid[j + 1], rows, xtol, evals)
+        else:
+            x, gx = np.array([_brent_peak(growth_rows, i, grid[jj - 1], grid[jj + 1], xtol, evals)
+                              for i, jj in zip(rows, j)]).reshape(-1, 2).T
+            x = np.where(gx > 0, x, np.nan)
+        hit = np.isfinite(x)
+        r = rows[hit]
+        lo_b[r], hi_b[r], g_lo[r], g_hi[r] = grid[j[hit] - 1], x[hit], g[r, j[hit] - 1], gx[hit]
+        open_[r] = False
+    todo = np.flatnonzero(np.isnan(speed) & np.isfinite(lo_b))
+    if todo.size:
+        speed[todo] = _secant_bracket(growth_rows, todo, lo_b[todo], hi_b[todo], g_lo[todo], g_hi[todo], xtol, evals)
     return ThresholdSearch(speed, grid, g, evals)
 
 

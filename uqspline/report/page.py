@@ -12,7 +12,8 @@ atomically:
   ``data-value`` attribute, and each table names its CSV (``data-csv``), so a test (or a
   reviewer) can check the page against the tables;
 * ``summary.md``: the same content in Markdown, figures referenced as PNG files beside it;
-* ``table-N.csv`` and ``figure-N.png`` beside both.
+* one CSV per table, named by a slug of its caption (``key-results.csv``, unique on the page,
+  :mod:`uqspline.report.names`), and ``figure-N.png``, beside both.
 
 Examples
 --------
@@ -41,6 +42,7 @@ import pandas as pd
 from uqspline import __version__
 from uqspline.util.atomic import atomic_write_bytes, atomic_write_dataframe, atomic_write_text
 from uqspline.report.figures import figure_png_bytes
+from uqspline.report.names import UniqueNames
 
 __all__ = ["Headline", "Report", "Shown", "md_escape", "readable_number"]
 
@@ -281,10 +283,11 @@ class _Table:
     caption: str
     float_format: FloatFormat | Mapping[str, FloatFormat] | None
     csv_only: tuple[str, ...] = ()
+    name: str = "table"
 
     @property
     def csv_name(self) -> str:
-        return f"table-{self.number}.csv"
+        return f"{self.name}.csv"
 
     @property
     def shown(self) -> pd.DataFrame:
@@ -440,6 +443,7 @@ class Report:
         self.title = str(title)
         self._blocks: list = []
         self._verdict: _Verdict | None = None
+        self._names = UniqueNames()
 
     def _count(self, kind) -> int:
         return 1 + sum(isinstance(b, kind) for b in self._blocks)
@@ -498,8 +502,10 @@ class Report:
         caption: str,
         float_format: FloatFormat | Mapping[str, FloatFormat] | None = None,
         csv_only: tuple[str, ...] | list[str] = (),
+        name: str | None = None,
     ) -> None:
-        """A table, shown with ``float_format`` and written in full precision as CSV.
+        """A table, shown with ``float_format`` and written in full precision as CSV, in a file
+        named by a slug of ``name`` (default: of the caption), made unique on the page.
 
         ``csv_only`` names columns (long sentences) that the CSV keeps and the page leaves
         out; the table says so.
@@ -524,7 +530,7 @@ class Report:
         if missing:
             raise ValueError(f"csv_only names columns the table does not have: {missing}")
         self._blocks.append(_Table(self._count(_Table), frame, str(caption), float_format,
-                                   tuple(str(c) for c in csv_only)))
+                                   tuple(str(c) for c in csv_only), self._names.take(name or str(caption))))
 
     def add_figure(self, figure, caption: str, alt: str | None = None, dpi: int = 150) -> None:
         """A figure: a matplotlib Figure (rendered now at ``dpi``) or the path of a PNG file.

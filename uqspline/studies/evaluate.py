@@ -178,16 +178,10 @@ def _check_arguments(chunk_size: int | None, executor: ChunkExecutor | str | Non
 
 
 def evaluate(
-    model: Callable[[pd.DataFrame], pd.DataFrame],
-    samples: pd.DataFrame,
-    *,
-    context: str,
-    store: EvaluationStore | None = None,
-    executor: ChunkExecutor | str | None = None,
-    chunk_size: int | None = None,
-    progress: bool = True,
-    description: str = "evaluate",
-    retry_failed: bool = False,
+    model: Callable[[pd.DataFrame], pd.DataFrame], samples: pd.DataFrame, *, context: str,
+    store: EvaluationStore | None = None, executor: ChunkExecutor | str | None = None,
+    chunk_size: int | None = None, progress: bool = True, description: str = "evaluate",
+    retry_failed: bool = False, block: str | None = None,
 ) -> tuple[pd.DataFrame, EvaluationSummary]:
     """Evaluate ``model`` on every row of ``samples``, reusing and filling ``store``.
 
@@ -215,6 +209,8 @@ def evaluate(
         Label of the progress bar and the summary.
     retry_failed : bool, default False
         Evaluate stored ``failed`` rows again (a success replaces the stored failure).
+    block : str, optional
+        The study's block these samples are, recorded in the store first (``uqspline status``).
 
     Returns
     -------
@@ -234,6 +230,8 @@ def evaluate(
     first_row: dict[str, int] = {}
     for row, key in enumerate(keys):
         first_row.setdefault(key, row)
+    if store is not None and block is not None:  # before anything runs: a killed run shows it
+        store.record_block(context, block, first_row)
     known = store.fetch(first_row, include_failed=not retry_failed) if store is not None else {}
     todo = [key for key in first_row if key not in known]
     reused = sum(1 for key in keys if key in known)

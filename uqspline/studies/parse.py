@@ -72,7 +72,8 @@ def _scalar_value(value: Any, where: str, *, allow_list: bool = False) -> Any:
         return value
     if not is_number(value) or not math.isfinite(value):
         raise SchemaError(where, f"must be a finite number (or a string for a model-form option), got {value!r}")
-    return float(value)
+    # An integer stays one: integer fields of the rig (teeth, reduced_modes) refuse 20.0.
+    return value if isinstance(value, int) else float(value)
 
 
 # ----------------------------------------------------------------------------------------------

@@ -3,7 +3,8 @@
 A key is ``SHA-256(context, parameter vector)``: columns sorted by name, each value tagged by
 kind and numbers written with :meth:`float.hex`, so the key is exact (``0.1 + 0.2`` and ``0.3``
 are different points; ``2`` and ``2.0`` are the same point; ``-0.0`` is not ``0.0``). Output
-records keep every float bit for bit; a missing value is allowed only in a ``failed`` row.
+records keep every float bit for bit; a missing value is allowed only in a ``failed`` row (and in
+the outputs that do not apply to every rig, :data:`uqspline.forward.NOT_APPLICABLE_OUTPUTS`).
 Used by :class:`uqspline.studies.store.EvaluationStore` and :func:`uqspline.studies.evaluate.evaluate`.
 """
 
@@ -21,7 +22,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from uqspline.forward import FAILED, STATUSES
+from uqspline.forward import FAILED, STATUSES, may_be_missing
 
 __all__ = ["FAILED", "MESSAGE_COLUMN", "STATUSES", "STATUS_COLUMN", "canonical_json", "context_hash",
            "evaluation_keys", "evaluation_rows", "output_records", "record_problem", "records_to_frame"]
@@ -213,7 +214,8 @@ def record_problem(record: Mapping[str, Any]) -> str | None:
     """Why ``record`` may not be stored as it is, or None if it may.
 
     A record needs a ``status`` among :data:`STATUSES`; unless it is ``failed``, none of its
-    outputs may be missing (NaN or None).
+    outputs may be missing (NaN or None), but those that do not apply to every rig or model form
+    (:func:`uqspline.forward.may_be_missing`).
     """
     status = record.get(STATUS_COLUMN)
     if status not in STATUSES:
@@ -221,7 +223,8 @@ def record_problem(record: Mapping[str, Any]) -> str | None:
     if status == FAILED:
         return None
     missing = [
-        name for name, value in record.items() if name != MESSAGE_COLUMN and _is_missing(value)
+        name for name, value in record.items()
+        if name != MESSAGE_COLUMN and _is_missing(value) and not may_be_missing(name)
     ]
     if missing:
         return f"missing value (NaN/None) in {', '.join(map(repr, missing))} for status {status!r}"

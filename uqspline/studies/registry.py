@@ -6,7 +6,11 @@ A kind lives in one module under :mod:`uqspline.studies.kinds` with the same sha
   as ``kind_details``; its ``"summary"`` is the line printed at the end);
 * ``validate(study) -> None`` (optional) — the cross-field rules of its tables that need the rig
   or other tables, raising :class:`~uqspline.studies.schema.SchemaError` (or ``ValueError``);
-* ``plan(study) -> Design`` (optional) — the evaluations it will make (``uqspline status``).
+* ``plan(study) -> Design`` (optional) — the evaluations it will make (``uqspline status``);
+* ``status_blocks(study)`` (optional) — its blocks for ``uqspline status`` before they run, a
+  list of ``(name, samples)`` (a sample table, counted against the store) or ``(name, counts)``
+  (a mapping with ``planned`` and, for blocks outside the store, ``done``, ``failed``, ``unit``).
+  Blocks a run records in the store (``StudyRun.evaluate(..., block=...)``) are counted too.
 
 Its tables are declared in :mod:`uqspline.studies.schema` (``schema/<kind>.py``, ``TABLES``) and
 read by the study loader before ``validate`` is called. The kind module is imported only when a
@@ -60,6 +64,8 @@ class StudyKind:
         ``plan(study) -> Design``: the evaluations the kind will make.
     validate : callable, optional
         ``validate(study)``: the kind's cross-field rules.
+    status_blocks : callable, optional
+        ``status_blocks(study)``: its blocks before they run (see the module docstring).
     reports : bool
         ``uqspline report`` applies to the kind.
     """
@@ -72,6 +78,7 @@ class StudyKind:
     needs_samples: bool = False
     plan: Callable[["Study"], "Design"] | None = None
     validate: Callable[["Study"], None] | None = None
+    status_blocks: Callable[["Study"], list] | None = None
     reports: bool = False
     description: str = ""
 
@@ -86,13 +93,14 @@ def _lazy(module: str, attr: str) -> Callable[..., Any]:
 
 
 def _kind(name: str, module: str, *, schema: Mapping[str, Table] | None = None, tables: tuple[str, ...] = (),
-          validate: bool = True, plan: bool = False, **options: Any) -> StudyKind:
+          validate: bool = True, plan: bool = False, status: bool = False, **options: Any) -> StudyKind:
     path = f"uqspline.studies.kinds.{module}"
     schema = dict(schema or {})
     return StudyKind(name, _lazy(path, "run"), module=path, tables=tables or tuple(schema),
                      schema={t: schema[t] for t in (tables or schema) if t in schema},
                      validate=_lazy(path, "validate") if validate else None,
-                     plan=_lazy(path, "plan") if plan else None, **options)
+                     plan=_lazy(path, "plan") if plan else None,
+                     status_blocks=_lazy(path, "status_blocks") if status else None, **options)
 
 
 #: The registry of study kinds.
@@ -102,14 +110,14 @@ KINDS: Mapping[str, StudyKind] = types.MappingProxyType({
     "paper_figures": _kind("paper_figures", "paper_figures", schema=paper_figures_schema.TABLES,
                            reports=True, description="the paper's figures and tables on the rig"),
     "sensitivity": _kind("sensitivity", "sensitivity", schema=sensitivity_schema.TABLES,
-                         tables=("sensitivity", "surrogate"), needs_samples=True, reports=True,
+                         tables=("sensitivity", "surrogate"), needs_samples=True, reports=True, status=True,
                          description="Sobol' (with convergence), Morris, PAWN, polynomial chaos"),
     "surrogate": _kind("surrogate", "sensitivity", schema=sensitivity_schema.TABLES, tables=("surrogate",),
-                       needs_samples=True, reports=True,
+                       needs_samples=True, reports=True, status=True,
                        description="validated polynomial chaos surrogates and status probabilities"),
-    "calibration": _kind("calibration", "calibration", schema=calibration_schema.TABLES, reports=True,
+    "calibration": _kind("calibration", "calibration", schema=calibration_schema.TABLES, reports=True, status=True,
                          description="Bayesian calibration (PyMC, ArviZ) against test thresholds"),
-    "risk": _kind("risk", "risk", schema=risk_schema.TABLES, needs_samples=True, reports=True,
+    "risk": _kind("risk", "risk", schema=risk_schema.TABLES, needs_samples=True, reports=True, status=True,
                   description="probabilistic instability-risk report"),
     "test_plan": _kind("test_plan", "test_plan", schema=test_plan_schema.TABLES, reports=True,
                        description="the next physical test, ranked by expected information gain"),

@@ -15,6 +15,7 @@ import datetime
 import functools
 import hashlib
 import importlib.util
+import json
 import logging
 import os
 import platform
@@ -47,8 +48,9 @@ __all__ = ["MODEL_MODULES", "StudyEvaluation", "StudyOutcome", "StudyRun", "eval
 #: Modules whose source decides a forward result; their hash is part of the store context.
 MODEL_MODULES = ("uqspline.forward", "uqspline.rig", "uqspline.physics.model", "uqspline.physics.spline",
                  "uqspline.physics.sfd", "uqspline.physics.rotor", "uqspline.physics.stability",
-                 "uqspline.physics.reduction", "uqspline.physics.tooth",
-                 "uqspline.physics.assembly", "uqspline.physics.spline_geometry")
+                 "uqspline.physics.stability_bounds", "uqspline.physics.reduction", "uqspline.physics.tooth",
+                 "uqspline.physics.assembly", "uqspline.physics.spline_geometry", "uqspline.physics.arrays",
+                 "uqspline.physics.oil", "uqspline.physics.lubrication")
 
 
 @dataclass(frozen=True)
@@ -88,8 +90,10 @@ class StudyRun:
     def model(self) -> Callable[[pd.DataFrame], pd.DataFrame]:
         return study_model(self.study)
 
-    def evaluate(self, samples: pd.DataFrame, *, description: str | None = None) -> StudyEvaluation:
-        """Evaluate the forward model on ``samples`` (model parameter columns only).
+    def evaluate(self, samples: pd.DataFrame, *, description: str | None = None,
+                 block: str | None = None) -> StudyEvaluation:
+        """Evaluate the forward model on ``samples`` (model parameter columns only), recorded in
+        the store as the block ``block`` of the study (default ``"design"``; ``uqspline status``).
 
         Rows already in the store are reused; an executor is started only when something is
         missing. See :func:`uqspline.studies.evaluate.evaluate` for the guarantees.
@@ -114,6 +118,7 @@ class StudyRun:
                     self.model(), samples, context=context, store=store, executor=runner,
                     chunk_size=spec.chunk_size, progress=not self.quiet,
                     description=description or self.study.name, retry_failed=spec.retry_failed,
+                    block=block or "design",
                 )
             finally:
                 if runner is not None:
@@ -295,6 +300,9 @@ def run_study(path: str | os.PathLike[str], executor: str | None = None, workers
     out = study.output_dir
     out.mkdir(parents=True, exist_ok=True)
     remove_stale_temporaries(out)
+    if (out / STORE_FILE).is_file():  # this run records the blocks it plans afresh
+        with EvaluationStore(out / STORE_FILE) as store:
+            store.clear_blocks(evaluation_context(study))
     run = StudyRun(study, out, execution, quiet=quiet, report=report)
     manifest, record = _manifest(study), _run_record(execution, started_utc)
     atomic_write_json(jsonable(manifest), out / MANIFEST_FILE)
@@ -315,35 +323,92 @@ def run_study(path: str | os.PathLike[str], executor: str | None = None, workers
 
 
 def study_status(path: str | os.PathLike[str], *, kinds: Mapping[str, StudyKind] | None = None) -> dict[str, Any]:
-    """Done / failed / remaining evaluations of a study, from its store (opened read-only: this
-    writes nothing, and works on a read-only tree).
+    """Planned / done / failed / remaining evaluations of a study, in total and per block, from
+    its store and output folder (opened read-only: this writes nothing, runs no model, and
+    works on a read-only tree).
 
     Returns
     -------
     dict
         ``planned`` (distinct evaluations of the design), ``done`` (stored, not failed),
-        ``failed`` (stored as failed) and ``remaining``. A kind that decides its runs as it goes
-        (risk confirmations, calibration samplers, sensitivity designs) has no ``planned``
-        count: ``planned`` and ``remaining`` are None and ``done``/``failed`` count every stored
-        evaluation of the study's context.
+        ``failed`` (stored as failed), ``remaining``, and ``blocks``: one dict per block (a design
+        block, stage, variant or sampler run: ``block``, ``planned``, ``done``, ``failed``,
+        ``remaining``, ``unit``). A block's planned count comes from the kind
+        (``status_blocks``, or the design of a kind with ``plan``) or from what a run recorded in
+        the store; a block the kind decides as it goes (risk confirmations) is known once a run
+        has recorded it. Without a planned design for every evaluation the totals' ``planned`` and
+        ``remaining`` are None and ``done``/``failed`` count every stored evaluation of the
+        study's context.
     """
     kinds = KINDS if kinds is None else kinds
     study = load_study(path, kinds=kinds)
     store_path = study.output_dir / STORE_FILE
     context = evaluation_context(study)
-    if study.plan is None:
-        done = failed = 0
-        if store_path.is_file():
-            with EvaluationStore(store_path, read_only=True) as store:
-                counts = store.counts(context)
-            done, failed = counts.done, counts.failed
-        return {"planned": None, "done": done, "failed": failed, "remaining": None}
-    samples = study.plan.samples[model_columns(study.plan.samples)]
+    store = EvaluationStore(store_path, read_only=True) if store_path.is_file() else None
+    try:
+        blocks = _status_blocks(study, kinds[study.kind], store, context)
+        if study.plan is not None:
+            return {**_counted(study.plan.samples[model_columns(study.plan.samples)], store, context),
+                    "blocks": blocks}
+        counts = store.counts(context) if store is not None else None
+    finally:
+        if store is not None:
+            store.close()
+    done, failed = (counts.done, counts.failed) if counts is not None else (0, 0)
+    evaluations = [b for b in blocks if b["unit"] == "evaluations"]
+    if evaluations and kinds[study.kind].status_blocks is not None:
+        # blocks may share evaluations (a map level equal to the reference point): what remains
+        # is counted per block, what is done once per evaluation
+        remaining = sum(b["remaining"] for b in evaluations)
+        return {"planned": done + failed + remaining, "done": done, "failed": failed, "remaining": remaining,
+                "blocks": blocks}
+    return {"planned": None, "done": done, "failed": failed, "remaining": None, "blocks": blocks}
+
+
+def _counted(samples: pd.DataFrame, store: EvaluationStore | None, context: str) -> dict[str, Any]:
+    """Planned, done, failed and remaining evaluations of one sample table."""
     keys = list(dict.fromkeys(evaluation_keys(context, samples)))
-    found: dict[str, dict[str, Any]] = {}
-    if store_path.is_file():
-        with EvaluationStore(store_path, read_only=True) as store:
-            found = store.fetch(keys)
+    found = store.fetch(keys) if store is not None else {}
     failed = sum(1 for r in found.values() if r["status"] == FAILED)
     done = len(found) - failed
     return {"planned": len(keys), "done": done, "failed": failed, "remaining": len(keys) - done - failed}
+
+
+def _status_blocks(study: Study, kind: StudyKind, store: EvaluationStore | None, context: str) -> list[dict[str, Any]]:
+    """The blocks of :func:`study_status`: the kind's own (or its design), then those a run
+    recorded in the store that the kind does not name; a recorded block of the same name gives
+    the done and failed counts of a block the kind knows only the size of."""
+    recorded = {b["block"]: b for b in (store.block_counts(context) if store is not None else [])}
+    if kind.status_blocks is not None:
+        planned = list(kind.status_blocks(study))
+    elif study.plan is not None:
+        planned = [("design", study.plan.samples[model_columns(study.plan.samples)])]
+    else:
+        planned = []
+    out = []
+    for name, what in planned:
+        if isinstance(what, pd.DataFrame):
+            out.append({"block": name, **_counted(what, store, context), "unit": "evaluations"})
+        elif "done" in what:
+            row = {"failed": 0, "unit": "evaluations", **what}
+            out.append({"block": name, "planned": row["planned"], "done": row["done"], "failed": row["failed"],
+                        "remaining": row["planned"] - row["done"] - row["failed"], "unit": row["unit"]})
+        else:
+            seen = recorded.get(name, {"done": 0, "failed": 0})
+            planned_n = max(int(what["planned"]), seen.get("planned", 0))
+            out.append({"block": name, "planned": planned_n, "done": seen["done"], "failed": seen["failed"],
+                        "remaining": max(planned_n - seen["done"] - seen["failed"], 0), "unit": "evaluations"})
+    named = {b["block"] for b in out}
+    out += [{**b, "unit": "evaluations"} for name, b in recorded.items() if name not in named]
+    return out or [_whole_run(study)]
+
+
+def _whole_run(study: Study) -> dict[str, Any]:
+    """The one block of a kind that names none and has recorded none: the study run itself,
+    done when its manifest says complete."""
+    try:
+        state = json.loads((study.output_dir / MANIFEST_FILE).read_text(encoding="utf-8")).get("state")
+    except (OSError, ValueError, AttributeError):
+        state = None
+    done = int(state == "complete")
+    return {"block": "study run", "planned": 1, "done": done, "failed": 0, "remaining": 1 - done, "unit": "runs"}

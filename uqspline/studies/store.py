@@ -99,6 +99,12 @@ CREATE TABLE IF NOT EXISTS evaluations (
     worker       TEXT NOT NULL
 );
 CREATE INDEX IF NOT EXISTS evaluations_by_context ON evaluations (context_hash, status);
+CREATE TABLE IF NOT EXISTS blocks (
+    context_hash TEXT NOT NULL,
+    block        TEXT NOT NULL,
+    key          TEXT NOT NULL,
+    UNIQUE (context_hash, block, key)
+);
 """
 
 # A stored failure may be upgraded by a later success (a retry of a transient failure); a
@@ -387,6 +393,36 @@ class EvaluationStore:
             {name: [row[i] for row in rows] for i, name in ((0, "key"), (5, "created_utc"), (6, "worker"))}
         )
         return pd.concat([parameters, outputs, provenance], axis=1)
+
+
+    # -- blocks: which evaluations a study planned together (uqspline status) --------------------
+    def record_block(self, context: str, block: str, keys: Iterable[str]) -> None:
+        """Note that ``keys`` belong to the block ``block`` of ``context`` (a design block, stage
+        or variant of a study), so that :meth:`block_counts` can count them before they are done."""
+        h = context_hash(context)
+        with self._named_errors(), self._transaction():
+            self._connection.executemany("INSERT OR IGNORE INTO blocks (context_hash, block, key) VALUES (?, ?, ?)",
+                                         ((h, str(block), k) for k in dict.fromkeys(keys)))
+
+    def clear_blocks(self, context: str) -> None:
+        """Forget the blocks of ``context`` (a new run of the study records its own)."""
+        with self._named_errors(), self._transaction():
+            self._connection.execute("DELETE FROM blocks WHERE context_hash = ?", (context_hash(context),))
+
+    def block_counts(self, context: str) -> list[dict[str, Any]]:
+        """Per recorded block of ``context``, in the order first recorded: ``block``, ``planned``
+        (distinct evaluations), ``done``, ``failed`` and ``remaining``; [] for a store written
+        before blocks were recorded."""
+        has_table = self._connection.execute(
+            "SELECT 1 FROM sqlite_master WHERE type = 'table' AND name = 'blocks'").fetchone()
+        if not has_table:
+            return []
+        rows = self._connection.execute(
+            "SELECT b.block, COUNT(*), SUM(e.status IS NOT NULL AND e.status <> ?), SUM(e.status = ?) "
+            "FROM blocks b LEFT JOIN evaluations e ON e.key = b.key WHERE b.context_hash = ? "
+            "GROUP BY b.block ORDER BY MIN(b.rowid)", (FAILED, FAILED, context_hash(context))).fetchall()
+        return [{"block": b, "planned": int(n), "done": int(d or 0), "failed": int(f or 0),
+                 "remaining": int(n) - int(d or 0) - int(f or 0)} for b, n, d, f in rows]
 
 
 class StoreError(OSError):

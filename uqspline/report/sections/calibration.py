@@ -3,10 +3,12 @@
 Everything here receives computed results — posterior draws as arrays by parameter, the tables
 of :mod:`uqspline.uq.calibration` — and draws or lays them out; nothing is sampled or fitted.
 :func:`calibration_figures` builds the figures of a study (name → (figure, caption)) and
-:func:`add_calibration_section` adds the section, one small function per block: the warnings on
-the sampler diagnostics, what the data identify and which amplitude law the evidence prefers
-(before the long tables), data, priors, surrogate, posterior summaries, identification,
-diagnostics, divergences, evidence, agreement, model forms, predictive check, adequacy, figures.
+:func:`add_calibration_section` adds the section, one small function per block: the verdict and
+the warnings (:mod:`.calibration_verdict`), a table of contents, what the data identify and which
+amplitude law the evidence prefers, data, priors, surrogate, divergences, evidence, the figures
+(ArviZ trace, rank, pair with divergences and PPC plots among them); in the appendix the long
+tables: posterior summaries, identification, diagnostics, agreement, model forms, predictive
+check, adequacy.
 """
 from __future__ import annotations
 
@@ -18,13 +20,17 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
+from uqspline.report.sections.calibration_verdict import (MAX_R_HAT, MIN_ESS_BULK, add_model_warnings,
+                                                          diagnostic_problems, set_calibration_verdict)
+
 if TYPE_CHECKING:
     from uqspline.report.page import Report
     from uqspline.uq.calibration import CalibrationData, PriorSpec, ThresholdSurrogate
 
-__all__ = ["add_calibration_section", "calibration_figures", "diagnostic_problems", "has_divergence_record",
-           "plot_pair_divergences", "plot_pairs", "plot_posteriors", "plot_predictive", "plot_rank",
-           "plot_surrogate_validation", "plot_trace", "preferred_law_sentence"]
+__all__ = ["MAX_R_HAT", "MIN_ESS_BULK", "add_calibration_section", "calibration_figures", "diagnostic_problems",
+           "group", "has_divergence_record", "plot_pair_divergences", "plot_pairs", "plot_posteriors", "plot_ppc",
+           "plot_predictive", "plot_rank", "plot_surrogate_validation", "plot_trace", "preferred_law_sentence",
+           "with_posterior_predictive"]
 
 #: Draws by parameter name (chains stacked), e.g. of one posterior.
 Draws = Mapping[str, np.ndarray]
@@ -151,11 +157,24 @@ def plot_surrogate_validation(table: pd.DataFrame, limit_rpm: float) -> Figure:
 _TRACED = ("mu", "clearance_scale", "sfd_gas_fraction", "discrepancy_sd_rpm")
 
 
+def group(idata: Any, name: str) -> Any:
+    """The group ``name`` of an InferenceData (ArviZ 0.x) or DataTree (ArviZ 1.x), or None."""
+    try:
+        return idata[name]
+    except (KeyError, AttributeError, TypeError):
+        return None
+
+
+def _traced(idata: Any) -> list[str]:
+    posterior = group(idata, "posterior")
+    return [v for v in _TRACED if posterior is not None and v in posterior]
+
+
 def plot_trace(idata: Any) -> Figure:
     """ArviZ's trace plot (density per chain and the draws in order) of the calibrated parameters."""
     import arviz as az
 
-    names = [v for v in _TRACED if v in idata.posterior]
+    names = _traced(idata)
     fig = Figure(figsize=(9.0, 2.0 * len(names)), layout="constrained")
     az.plot_trace(idata, var_names=names, axes=fig.subplots(len(names), 2, squeeze=False), compact=False)
     return fig
@@ -166,7 +185,7 @@ def plot_rank(idata: Any) -> Figure:
     mean the chains sample the same distribution."""
     import arviz as az
 
-    names = [v for v in _TRACED if v in idata.posterior]
+    names = _traced(idata)
     fig = Figure(figsize=(3.2 * len(names), 3.0), layout="constrained")
     az.plot_rank(idata, var_names=names, ax=fig.subplots(1, len(names), squeeze=False)[0])
     return fig
@@ -174,7 +193,8 @@ def plot_rank(idata: Any) -> Figure:
 
 def has_divergence_record(idata: Any) -> bool:
     """Whether ``idata`` records which transitions diverged (NUTS does, SMC does not)."""
-    return "sample_stats" in idata.groups() and "diverging" in idata.sample_stats
+    stats = group(idata, "sample_stats")
+    return stats is not None and "diverging" in stats
 
 
 def plot_pair_divergences(idata: Any) -> Figure:
@@ -182,7 +202,7 @@ def plot_pair_divergences(idata: Any) -> Figure:
     they crowd is where the sampler could not follow the posterior."""
     import arviz as az
 
-    names = [v for v in _TRACED if v in idata.posterior]
+    names = _traced(idata)
     k = len(names)
     fig = Figure(figsize=(2.4 * (k - 1), 2.4 * (k - 1)), layout="constrained")
     az.plot_pair(idata, var_names=names, divergences=True, ax=fig.subplots(k - 1, k - 1, squeeze=False),
@@ -190,17 +210,76 @@ def plot_pair_divergences(idata: Any) -> Figure:
     return fig
 
 
+def with_posterior_predictive(idata: Any, replicates: np.ndarray, name: str = "threshold_rpm") -> bool:
+    """Add the replicated tests ((chains·draws, tests), r/min) to ``idata`` as its
+    ``posterior_predictive`` group, beside the ``observed_data`` variable ``name``, so that
+    ArviZ's PPC plot reads them; False (nothing added) when the shapes do not fit."""
+    import xarray as xr
+
+    posterior, observed = group(idata, "posterior"), group(idata, "observed_data")
+    if posterior is None or observed is None or name in (group(idata, "posterior_predictive") or {}):
+        return False
+    chains, draws = posterior.sizes["chain"], posterior.sizes["draw"]
+    dims = observed[name].dims
+    rep = np.asarray(replicates, dtype=float)
+    if rep.shape != (chains * draws, observed[name].size) or len(dims) != 1:
+        return False
+    ds = xr.Dataset({name: (("chain", "draw", dims[0]), rep.reshape(chains, draws, -1))},
+                    coords={"chain": posterior["chain"].values, "draw": posterior["draw"].values,
+                            dims[0]: observed[dims[0]].values})
+    if hasattr(idata, "add_groups"):
+        idata.add_groups(posterior_predictive=ds)
+    else:  # an ArviZ 1.x DataTree
+        idata["posterior_predictive"] = xr.DataTree(ds)
+    return True
+
+
+def plot_ppc(idata: Any, table: pd.DataFrame, label: str, name: str = "threshold_rpm") -> Figure:
+    """Posterior predictive against the observed thresholds: ArviZ's PPC plot (empirical CDFs of the
+    tests, replicated and observed) when ``idata`` has ``posterior_predictive`` and
+    ``observed_data`` groups holding ``name``; else the replicated 5–95 % interval and median of
+    each test (rows of ``table``, the posterior-predictive table of run ``label``) against the
+    observed threshold."""
+    import arviz as az
+
+    pp, observed = group(idata, "posterior_predictive"), group(idata, "observed_data")
+    if pp is not None and observed is not None and name in pp and name in observed:
+        # one replicated value per test and draw: the tests are pooled into one empirical CDF (with
+        # five tests a density would be a guess), each replicate's CDF beside the observed one
+        fig = Figure(figsize=(6.4, 3.8), layout="constrained")
+        ax = fig.subplots()
+        az.plot_ppc(idata, var_names=[name], kind="cumulative", num_pp_samples=100, random_seed=0, ax=ax)
+        ax.set_xlabel("threshold speed, tests pooled (r/min)", fontsize="small")
+        ax.set_title(f"ArviZ posterior predictive check, {label}", fontsize="small")
+        return fig
+    rows = table[table["run"] == label].reset_index(drop=True)
+    fig = Figure(figsize=(max(5.0, 1.2 * len(rows)), 3.8), layout="constrained")
+    ax = fig.subplots()
+    x = np.arange(len(rows))
+    med = rows["replicate_median_rpm"].to_numpy(dtype=float)
+    err = [med - rows["replicate_q05_rpm"].to_numpy(dtype=float), rows["replicate_q95_rpm"].to_numpy(dtype=float) - med]
+    ax.errorbar(x, med, yerr=err, fmt="o", capsize=4, label="replicated: median, 5–95 %")
+    ax.plot(x, rows["observed_rpm"], "k*", ms=10, label="observed threshold")
+    ax.set_xticks(x, rows["test_id"])
+    ax.set_ylabel("threshold speed (r/min)")
+    ax.set_title(f"Posterior predictive check, {label}", fontsize="small")
+    ax.legend(fontsize="x-small")
+    return fig
+
+
 def calibration_figures(*, posteriors: Mapping[str, Draws], prior: Draws, replicates: Mapping[str, np.ndarray],
                         data: "CalibrationData", wide: tuple[str, Draws, Draws, float] | None = None,
                         surrogate_validation: tuple[pd.DataFrame, float] | None = None,
-                        traces: Mapping[str, Any] | None = None) -> dict[str, tuple[Figure, str]]:
+                        traces: Mapping[str, Any] | None = None,
+                        ppc: pd.DataFrame | None = None) -> dict[str, tuple[Figure, str]]:
     """The figures of a calibration study, file name → (figure, caption).
 
     ``posteriors``: the main runs (label → draws), ``prior``: their prior's draws;
     ``replicates``: label → replicated tests of (at least) those runs; ``wide``: (label,
     posterior draws, prior draws, spread factor) of the run under the wider priors;
     ``surrogate_validation``: the surrogate's validation table and its speed limit, r/min;
-    ``traces``: label → ArviZ InferenceData of the runs to show trace and rank plots of.
+    ``traces``: label → ArviZ InferenceData of the runs to show trace, rank, pair and PPC plots of;
+    ``ppc``: the posterior-predictive table (the PPC plot of a run without that group).
     """
     figs: dict[str, tuple[Figure, str]] = {}
     if posteriors:
@@ -226,8 +305,12 @@ def calibration_figures(*, posteriors: Mapping[str, Draws], prior: Draws, replic
                                       "the draws in order (right); chains that disagree or drift have not converged.")
         figs[f"rank_{label}.png"] = (plot_rank(idata), f"ArviZ rank plot, {label}: per chain the ranks of its draws "
                                      "among all chains; bars far from flat (the dashed line) mean poor mixing.")
+        if group(idata, "posterior_predictive") is not None or ppc is not None:
+            figs[f"ppc_{label}.png"] = (plot_ppc(idata, ppc if ppc is not None else pd.DataFrame(), label),
+                                        f"Posterior predictive check, {label}: per test, thresholds replicated from the "
+                                        "posterior against the observed one (for a stable test, the highest tested speed).")
         if has_divergence_record(idata):
-            n = int(idata.sample_stats["diverging"].sum())
+            n = int(group(idata, "sample_stats")["diverging"].sum())
             figs[f"pairs_divergences_{label}.png"] = (
                 plot_pair_divergences(idata), f"ArviZ pair plot, {label}, with its {n} divergent transitions in red.")
     return figs
@@ -249,8 +332,11 @@ def add_calibration_section(report: "Report", *, data: "CalibrationData", priors
     (posterior_predictive_table), ``fits`` (best_fit_misfit), ``agreement``
     (sampler_agreement), ``comparison`` (model_comparison), ``divergent`` (where_divergent);
     ``figures``: name → (PNG path, caption)."""
+    set_calibration_verdict(report, summary=summary, identified=identified, diagnostics=diagnostics,
+                            surrogate=surrogate)
+    report.add_contents()
     report.add_heading("Calibration against the tests")
-    _add_diagnostic_warnings(report, diagnostics)
+    add_model_warnings(report, diagnostics, surrogate, posterior_check)
     if not identified.empty:
         _add_identification_text(report, identified)
     if comparison is not None and not comparison.empty:
@@ -259,24 +345,36 @@ def add_calibration_section(report: "Report", *, data: "CalibrationData", priors
     _add_priors(report, priors)
     if surrogate is not None:
         _add_surrogate(report, surrogate, posterior_check)
+    if divergent is not None and not divergent.empty:
+        _add_divergences(report, divergent)
+    if comparison is not None and not comparison.empty and "evidence_source" in comparison:
+        _add_evidence_notes(report, comparison)
+    if figures:
+        report.add_heading("Figures")
+    for path, caption in (figures or {}).values():
+        report.add_figure(path, caption)
+    _add_long_tables(report, summary=summary, identified=identified, diagnostics=diagnostics, agreement=agreement,
+                     comparison=comparison, ppc=ppc, fits=fits)
+
+
+def _add_long_tables(report: "Report", *, summary: pd.DataFrame, identified: pd.DataFrame, diagnostics: pd.DataFrame,
+                     agreement: pd.DataFrame, comparison: pd.DataFrame | None, ppc: pd.DataFrame,
+                     fits: pd.DataFrame) -> None:
+    """The appendix: posterior summaries, identification, diagnostics, agreement, model forms,
+    predictive check and adequacy, one table each."""
+    report.start_appendix("Appendix: the long tables")
     cols = ["run", "parameter", "mean", "sd", "q05", "median", "q95", "prior_q05", "prior_q95", "r_hat", "ess_bulk",
             "ess_tail"]
     report.add_table(summary[[c for c in cols if c in summary.columns]], "Posterior summaries (90 % equal-tailed intervals)")
     if not identified.empty:
         report.add_table(identified, "What the data identify: posterior against prior spread, per run")
     _add_diagnostics(report, diagnostics)
-    if divergent is not None and not divergent.empty:
-        _add_divergences(report, divergent)
-    if comparison is not None and not comparison.empty and "evidence_source" in comparison:
-        _add_evidence_notes(report, comparison)
     if not agreement.empty:
         report.add_table(agreement, "Posterior means against NUTS on the surrogate (in its posterior sd)")
     if comparison is not None and not comparison.empty:
         report.add_table(comparison, "Model forms compared: SMC log marginal likelihood, predictive fit, best fit")
     report.add_table(ppc, "Posterior predictive check per test")
     report.add_table(fits, "Model adequacy: best-fitting draw with measurement noise only")
-    for path, caption in (figures or {}).values():
-        report.add_figure(path, caption)
 
 
 def _add_data(report: "Report", data: "CalibrationData") -> None:
@@ -316,33 +414,6 @@ def _add_identification_text(report: "Report", ident: pd.DataFrame) -> None:
         text += (" Under the X0 law the clearance does not enter the friction damping (CL has no clearance, and "
                  "CA depends on it only through a ratio in which it cancels): its posterior is its prior.")
     report.add_paragraph(text)
-
-
-#: Limits of the sampler diagnostics beyond which a run's posterior is flagged (Vehtari et al. 2021).
-MAX_R_HAT = 1.01
-MIN_ESS_BULK = 400
-
-
-def diagnostic_problems(row: Mapping[str, Any]) -> list[str]:
-    """What is wrong with one run's sampler diagnostics (max R-hat, min bulk ESS, divergences)."""
-    problems = []
-    r_hat, ess, div = row.get("max_r_hat"), row.get("min_ess_bulk"), row.get("divergences")
-    if r_hat is not None and np.isfinite(r_hat) and r_hat > MAX_R_HAT:
-        problems.append(f"max R-hat {r_hat:.4f} > {MAX_R_HAT:g}")
-    if ess is not None and np.isfinite(ess) and ess < MIN_ESS_BULK:
-        problems.append(f"min bulk ESS {ess:.4g} < {MIN_ESS_BULK}")
-    if div is not None and np.isfinite(div) and div > 0:
-        problems.append(f"{int(div)} divergent transitions")
-    return problems
-
-
-def _add_diagnostic_warnings(report: "Report", diagnostics: pd.DataFrame) -> None:
-    """A warning per run whose chains have not converged, mix poorly or diverge."""
-    for row in diagnostics.to_dict(orient="records"):
-        problems = diagnostic_problems(row)
-        if problems:
-            report.add_warning(f"Run {row.get('run', '?')}: {'; '.join(problems)}. Its posterior may not be a "
-                               "reliable sample: read its numbers with care, or rerun it longer or re-parametrised.")
 
 
 def preferred_law_sentence(comparison: pd.DataFrame) -> str:

@@ -26,6 +26,7 @@ from uqspline.report.page import Report, Shown
 from uqspline.report.sections.risk_figures import (MAP_FLOOR, figure_locked_vs_torque, figure_map_at_mcos,
                                                    figure_probability_map, format_setting, setting_column,
                                                    setting_display)
+from uqspline.report.sections.risk_campbell import add_campbell_section, add_envelope_map_section
 from uqspline.report.sections.risk_results import MapResult, RiskPage, RiskResults
 from uqspline.report.sections.risk_review import (add_actions_section, add_method_section, add_ranking_section,
                                                   add_review_section, add_validation_table)
@@ -243,6 +244,7 @@ def _add_threshold_section(page: RiskPage) -> None:
                 "where censored samples sit).")
     _add_threshold_quantiles(page)
     _add_threshold_margin(page)
+    add_campbell_section(page)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -338,6 +340,7 @@ def risk_report(results: RiskResults) -> Report:
     _add_threshold_section(page)
     for m in results.maps:
         _add_map_section(page, m)
+    add_envelope_map_section(page)
     if results.locked is not None:
         _add_locked_section(page)
     add_review_section(page)

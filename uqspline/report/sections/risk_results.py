@@ -106,7 +106,8 @@ class RiskResults:
     estimate row of P(unstable up to MCOS); ``quantiles`` the threshold quantiles with their
     ``margin_to_mcos``; ``log_decrement`` the log-decrement rule per block; ``sobol`` the
     surrogate's Sobol' indices of P(unstable up to MCOS); ``validation`` the surrogate against
-    Monte Carlo per map cell.
+    Monte Carlo per map cell; ``campbell`` the eigen-analysis against speed of some reference
+    samples and ``envelope_map`` P(unstable up to MCOS) per torque × oil-flow cell of the envelope.
     """
 
     name: str
@@ -139,6 +140,8 @@ class RiskResults:
     sobol: pd.DataFrame | None = None
     actions: tuple[ActionResult, ...] = ()
     validation: pd.DataFrame | None = None
+    campbell: pd.DataFrame | None = None
+    envelope_map: pd.DataFrame | None = None
 
 
 @dataclass

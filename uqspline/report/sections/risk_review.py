@@ -71,26 +71,28 @@ def _add_separation(page: RiskPage) -> None:
 def _add_log_decrement_paragraph(page: RiskPage) -> None:
     page.report.add_paragraph(
         f"Log decrement at MCOS = {page.mcos:g} r/min against the API 617 acceptance level δ ≥ "
-        f"{page.results.config.log_decrement_minimum:g}. The rotor of the paper runs in undamped ball bearings (§3), "
-        "so some modes (bearing-dominated ones far from the SFD) have a log decrement of essentially 0 whatever the "
-        "friction: the least-stable log decrement over all modes (min_log_decrement) fails the limit for every "
-        "sample and says nothing about the spline. The quantity the spline friction drives is the log decrement of "
-        "the first forward whirl mode (stability_margin), the mode the coupling destabilises; it is the one to read, "
-        "and negative means unstable at MCOS.")
+        f"{page.results.config.log_decrement_minimum:g}, read two ways: the stability margin (stability_margin), "
+        "the smallest log decrement over every mode — forward and backward, up to twice the top of the analysed "
+        "range, and any growing mode; negative exactly when some mode grows at MCOS — and the log decrement of the "
+        "first forward whirl mode (first_forward_log_decrement), the mode the couplings destabilise on this rig. "
+        "The rig's rolling bearings carry only a small damping (Krämer's rule, in the rig's assumptions), so modes "
+        "far from the SFD stay lightly damped whatever the friction: where the all-mode margin fails the limit and "
+        "the first forward mode passes it, another mode decides the API check, not the spline.")
 
 
 def _add_log_decrement_figures(page: RiskPage) -> None:
     ref, minimum = page.results.reference, page.results.config.log_decrement_minimum
     page.report.add_figure(
-        figure_histogram(ref["stability_margin"], xlabel="log decrement of the first forward mode at MCOS",
+        figure_histogram(ref["stability_margin"], xlabel="stability margin at MCOS (smallest log decrement, every mode)",
                          limits=[(minimum, f"API limit δ = {minimum:g}"), (0.0, "δ = 0 (onset)")]),
-        caption=f"Distribution of the first-forward-mode log decrement (stability_margin) at MCOS, "
+        caption=f"Distribution of the stability margin (smallest log decrement over every mode) at MCOS, "
                 f"reference point ({len(ref)} samples).")
-    page.report.add_figure(
-        figure_histogram(ref["min_log_decrement"], xlabel="least log decrement over all modes at MCOS",
-                         limits=[(minimum, f"API limit δ = {minimum:g}"), (0.0, "δ = 0")]),
-        caption="Distribution of the least log decrement over all modes (min_log_decrement) at MCOS, "
-                "reference point: pinned near 0 by the undamped bearing modes.")
+    if "first_forward_log_decrement" in ref:
+        page.report.add_figure(
+            figure_histogram(ref["first_forward_log_decrement"], xlabel="log decrement of the first forward mode at MCOS",
+                             limits=[(minimum, f"API limit δ = {minimum:g}"), (0.0, "δ = 0")]),
+            caption="Distribution of the first forward mode's log decrement (first_forward_log_decrement) at MCOS, "
+                    "reference point: the mode the spline friction destabilises on this rig.")
 
 
 def add_review_section(page: RiskPage) -> None:
@@ -112,9 +114,9 @@ def _add_sensitivity_study(page: RiskPage) -> None:
     page.report.add_paragraph(
         f"From the sensitivity study ({sens.file}, SHA-256 {sens.sha256[:16]}…): Sobol' indices (SALib, Saltelli) of "
         "the smooth quantities the risk rests on, over that study's own input space (inputs: "
-        f"{sens.inputs}). The stability margin is the log decrement of the first forward mode: what moves it "
-        "moves the threshold and the risk while the couplings slip; locking, which the risk below also "
-        "counts, is outside that study's ranges.")
+        f"{sens.inputs}). The stability margin is the smallest log decrement over every mode (on this rig the first "
+        "forward mode's while it is the least stable): what moves it moves the threshold and the risk while the "
+        "couplings slip; locking, which the risk below also counts, is outside that study's ranges.")
     for output, rows in sens.by_output:
         shown = rows[[c for c in ("parameter", "ST", "ST_conf", "S1", "S1_conf", "n_base", "n_evaluations")
                       if c in rows.columns]]

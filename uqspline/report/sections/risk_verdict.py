@@ -17,6 +17,7 @@ import numpy as np
 from uqspline.report.page import Headline
 from uqspline.report.sections.risk_figures import format_setting, setting_display
 from uqspline.report.sections.risk_results import LONG_TEXT, ActionResult, RiskPage, long_text
+from uqspline.report.sections.x0_law import x0_law_warning
 from uqspline.uq.risk.estimates import format_probability
 
 __all__ = ["LONG_TEXT", "SOBOL_SLACK", "add_warnings", "estimate_text", "long_text", "set_verdict"]
@@ -82,6 +83,8 @@ def _headlines(page: RiskPage) -> list[Headline]:
     elif r.critical is not None:
         heads.append(Headline("API separation margin, P(rule violated)", r.critical.check.statement()))
     heads.append(Headline("Threshold speed of instability, 5th percentile", _threshold_text(page, 0.05)))
+    if len(heads) < 3:  # no envelope and no critical-speed block: the median threshold as the third
+        heads.append(Headline("Threshold speed of instability, median", _threshold_text(page, 0.5)))
     return heads
 
 
@@ -146,8 +149,9 @@ def _implausible_sobol(page: RiskPage) -> str:
 
 def add_warnings(page: RiskPage) -> None:
     """Warning blocks for what weakens the numbers: the surrogate disagreeing with Monte Carlo,
-    an implausible implied value (a Sobol' index outside [0, 1]) and a posterior that may not
-    have converged."""
+    implausible implied values (a Sobol' index outside [0, 1]; the eccentricity and amplitude the
+    empirical X0 law implies, :func:`uqspline.report.sections.x0_law.x0_law_warning`) and a
+    posterior that may not have converged."""
     r = page.results
     implausible = _implausible_sobol(page)
     if implausible:
@@ -163,6 +167,10 @@ def add_warnings(page: RiskPage) -> None:
                 f"The surrogate lies outside the {page.level_txt} Monte Carlo interval in {outside} of {len(v)} map "
                 f"cells (largest |difference| {float((v['surrogate_p'] - v['mc_p']).abs().max()):.2g}): where they "
                 "disagree, read the Monte Carlo numbers; the surrogate's Sobol' ranking inherits its error.")
+    clearances = {n: float(c["clearance_m"]) for n, c in r.rig.data.get("couplings", {}).items()}
+    x0_text = x0_law_warning(r.reference, clearances, page.mcos * 2 * math.pi / 60)
+    if x0_text:
+        page.report.add_warning(x0_text)
     summary = r.source.summary if r.source.kind == "posterior" else None
     if summary is not None and "r_hat" in summary and (summary["r_hat"] > 1.01).any():
         page.report.add_warning("The calibration posterior the inputs come from has R-hat above 1.01: it may not "

@@ -24,9 +24,13 @@ __all__ = ["OUTPUT_MEANINGS", "STATUS_MEANINGS", "markdown_table", "summary_mark
 
 #: What each output means (written into summary.md).
 OUTPUT_MEANINGS: Mapping[str, str] = {
-    "stability_margin": "logarithmic decrement of the first forward whirl mode at the operating speed; "
-    "< 0: unstable there. Smooth in the inputs while the couplings slip; it jumps up where a coupling "
-    "locks (the friction terms vanish), so a polynomial is refused across locked samples.",
+    "stability_margin": "smallest logarithmic decrement over every mode at the operating speed (forward and "
+    "backward, up to twice the top of the range, and any growing mode); < 0 exactly when a mode grows there. "
+    "Piecewise smooth in the inputs while the couplings slip; it jumps up where a coupling locks (the friction "
+    "terms vanish), so a polynomial is refused across locked samples.",
+    "first_forward_log_decrement": "logarithmic decrement of the first forward whirl mode at the operating speed "
+    "(the mode the couplings destabilise on the reference rig).",
+    "x0_implied_eccentricity_m": "relative eccentricity of the spline halves that the empirical X0 law implies (m).",
     "first_critical_speed_rpm": "speed (r/min) where the first forward whirl frequency equals the running "
     "speed; set by the structure alone (bearing and spline stiffness, masses), not by mu, T or the "
     "damping (paper §3.1).",

@@ -105,7 +105,7 @@ def _key_results(report: "Report", ranking: pd.DataFrame, plan: pd.DataFrame, st
              and c != "log_bf_if_main_true"]
     if other:
         separation = ranking[["log_bf_if_main_true", other[0]]].min(axis=1)
-        label = "test that best tells the amplitude laws apart (expected log BF if X0 / if the other is true)"
+        label = "test that best tells the amplitude laws apart (expected log BF if the empirical X0 law / if the other is true)"
         for where, subset in (("", ranking.index), (", among the tests the calibration reads back",
                                                      ranking.index[ranking["plan_may_use"]])):
             row = ranking.loc[separation[subset].idxmax()]
@@ -200,12 +200,12 @@ def _model_form_block(report: "Report", ranking: pd.DataFrame) -> None:
     frame = ranking.assign(separation=ranking[["log_bf_if_main_true", col]].min(axis=1))
     top = frame.sort_values("separation", ascending=False).head(10)
     report.add_paragraph(
-        f"Expected log Bayes factor of one more test: the main law (X0, this surrogate) against the {law} law "
+        f"Expected log Bayes factor of one more test: the main law (the empirical X0 law, this surrogate) against the {law} law "
         f"(full model at its posterior draws), when the main law is true and when the {law} law is true. Ranked by "
         "the smaller of the two: a test that separates the forms whichever is true.")
     shown = _with_tests(top, ["rank"], ["log_bf_if_main_true", "log_bf_if_main_true_se", col, f"{col}_se",
                                         "joint_eig"])
-    report.add_table(shown, caption=f"Expected log Bayes factor (nats) X0 against {law}", float_format=_formats(shown))
+    report.add_table(shown, caption=f"Expected log Bayes factor (nats) empirical X0 law against {law}", float_format=_formats(shown))
 
 
 def _figures_block(report: "Report", ranking: pd.DataFrame, plan: pd.DataFrame) -> None:

@@ -24,7 +24,8 @@ import pandas as pd
 
 from uqspline.report.figures import save_figure
 from uqspline.report.page import Report
-from uqspline.report.sections.calibration import add_calibration_section, calibration_figures
+from uqspline.report.sections.calibration import (add_calibration_section, calibration_figures,
+                                                  with_posterior_predictive)
 from uqspline.rig import Rig
 from uqspline.studies.schema import SchemaError, Table
 from uqspline.studies.schema.calibration import CALIBRATION, TABLES
@@ -43,7 +44,7 @@ if TYPE_CHECKING:
     from uqspline.studies.runner import StudyRun
     from uqspline.studies.spec import Study
 
-__all__ = ["CalibrationSettings", "planned_runs", "run", "run_calibration_study", "validate"]
+__all__ = ["CalibrationSettings", "planned_runs", "run", "run_calibration_study", "status_blocks", "validate"]
 
 log = logging.getLogger(__name__)
 
@@ -199,6 +200,21 @@ def validate(study: "Study") -> None:
                                     o["clearance_scale_range"])
         except ValueError as exc:
             raise SchemaError("calibration.surrogate", str(exc)) from None
+
+
+def status_blocks(study: "Study") -> list[tuple[str, dict[str, Any]]]:
+    """The blocks of a calibration study for ``uqspline status``: the surrogate (when a run needs
+    it) and one per sampler run, each done when its output file is in the output folder (the
+    samplers' model runs do not go through the evaluation store)."""
+    s = CalibrationSettings.from_table(study.tables.get("calibration"))
+    priors = _priors(study.tables.get("priors"))
+    runs = planned_runs(s, priors, {k: p.widened(s.wider_prior_factor) for k, p in priors.items()})
+    out = study.output_dir
+    blocks = []
+    if any(r.predictor == "surrogate" for r in runs):
+        blocks.append(("surrogate", (out / "surrogate").is_dir()))
+    blocks += [(f"sampler {r.label}", (out / f"posterior_{r.label}.nc").is_file()) for r in runs]
+    return [(name, {"planned": 1, "done": int(done), "failed": 0, "unit": "runs"}) for name, done in blocks]
 
 
 def run(run: "StudyRun") -> Mapping[str, Any]:
@@ -373,6 +389,7 @@ def _tables(ctx: _Context, results: Sequence[SamplerResult]) -> _Tables:
         t0 = time.perf_counter()
         rep = posterior_predictive(r, seed=int(ctx.s.seed))
         replicates[r.label] = rep
+        with_posterior_predictive(r.idata, rep)  # ArviZ's PPC plot and the NetCDF read it there
         ppc_tables.append(posterior_predictive_table(r, rep))
         pred = posterior_draws(r.idata, "threshold_model_rpm")
         fit_tables.append(best_fit_misfit(pred, ctx.data, r.label))
@@ -459,7 +476,7 @@ def _write_figures_and_report(ctx: _Context, t: _Tables, results: Sequence[Sampl
                 ctx.s.wider_prior_factor)
     figs = calibration_figures(posteriors=posteriors, prior=prior, replicates=t.replicates, data=ctx.data, wide=wide,
                                surrogate_validation=None if surrogate is None else (vtable, surrogate.speed_limit_rpm),
-                               traces={r.label: r.idata for r in main_runs})
+                               traces={r.label: r.idata for r in main_runs}, ppc=t.ppc)
     for name, (fig, _) in figs.items():
         save_figure(fig, ctx.out / "figures" / name)
         ctx.outputs.append(f"figures/{name}")

@@ -10,7 +10,10 @@ locked coupling) this computes on the reference rig:
 * Table 4: the residual SFD damping that reproduces its first row (3681 r/min at 0.4844 N·m) and
   what the model then predicts for the other torques;
 
-and scores the paper's statements (``paper_notes.md`` §6) one by one. The external damping
+and scores the paper's statements (``paper_notes.md`` §6) one by one, each as a *prediction* (it
+can fail: no number was fitted or tuned to it) or a *consistency check* (it holds by tuning or by
+construction, e.g. the tuned first critical speed or γ = μT/0.48 ≥ 1 under the constant slip
+criterion), with the reason in a ``why`` column. The external damping
 levels of Figs. 10(b)/11(b) are given as fractions of the damping that just stabilises the rotor
 at μ = 0.2, T = 0.4844 N·m (the paper does not print its levels, and the variants need damping
 that differs by orders of magnitude).
@@ -64,6 +67,9 @@ class VariantResult:
     statements: list[dict] = field(default_factory=list)
     stabilising_damping_N_s_per_m: float = math.nan
     table4_residual_damping_N_s_per_m: float = math.nan
+    slip_criterion: str = "constant"  # the rig's model.slip_criterion after the overrides
+    slip_threshold_Nm: float = math.nan  # the smallest slip threshold of the couplings
+    bearing_damping_N_s_per_m: float = 0.0  # the bearings' damping, summed: stationary damping besides the SFD
 
 
 def _run(rig: Rig, **columns) -> pd.DataFrame:
@@ -118,7 +124,11 @@ def damping_for_threshold(rig: Rig, target_rpm: float, mu: float, torque: float,
 def run_variant(rig: Rig, name: str, overrides: Mapping[str, Any], grids: FigureGrids = FigureGrids()) -> VariantResult:
     """All reproduced figures and statement checks for one model-form variant."""
     r = rig.with_overrides(dict(overrides))
-    res = VariantResult(name, dict(overrides))
+    res = VariantResult(name, dict(overrides), slip_criterion=str(r.get("model.slip_criterion")),
+                        slip_threshold_Nm=min((float(c.get("slip_threshold_Nm", math.nan))
+                                               for c in r.get("couplings").values()), default=math.nan),
+                        bearing_damping_N_s_per_m=sum(float(b.get("damping_N_s_per_m", 0.0))
+                                                      for b in r.get("bearings").values()))
     c_stab = stabilising_damping(r)
     res.stabilising_damping_N_s_per_m = c_stab
     levels = [f * c_stab for f in grids.damping_fractions] if math.isfinite(c_stab) else [0.0]
@@ -140,14 +150,17 @@ def run_variant(rig: Rig, name: str, overrides: Mapping[str, Any], grids: Figure
     res.table4_residual_damping_N_s_per_m = c4
     rows = []
     for t, paper in TABLE4:
-        if math.isfinite(c4):
-            o = _run(r, mu=0.2, torque_Nm=t, sfd_damping_N_s_per_m=c4).iloc[0]
+        # whether the coupling locks does not depend on the damping: the stable rows are computed
+        # (at no SFD damping) even when no damping reproduces row 1
+        c = c4 if math.isfinite(c4) else (0.0 if paper is None else math.nan)
+        if math.isfinite(c):
+            o = _run(r, mu=0.2, torque_Nm=t, sfd_damping_N_s_per_m=c).iloc[0]
             model = None if o["censored"] else float(o["threshold_speed_rpm"])
             status, gamma = o["status"], float(o["friction_torque_ratio"])
         else:
             model, status, gamma = None, "no damping reproduces row 1", math.nan
         rows.append({"torque_Nm": t, "paper_threshold_rpm": paper, "model_threshold_rpm": model, "model_status": status,
-                     "friction_torque_ratio": gamma, "residual_sfd_damping_N_s_per_m": c4,
+                     "friction_torque_ratio": gamma, "residual_sfd_damping_N_s_per_m": c4, "sfd_damping_N_s_per_m": c,
                      "relative_error": (model - paper) / paper if (model is not None and paper is not None) else None})
     t4 = pd.DataFrame(rows)
     res.tables = {"fig10a": t10a, "fig10b": t10b, "fig11a": t11a, "fig11b": t11b, "fig12": t12, "fig19b": t19, "table4": t4}
@@ -155,86 +168,200 @@ def run_variant(rig: Rig, name: str, overrides: Mapping[str, Any], grids: Figure
     return res
 
 
+CONSISTENCY, PREDICTION = "consistency", "prediction"
+
+#: Why each statement is of its kind; the locking statements depend on the slip criterion
+#: (:func:`_locking_kind`).
+WHY = {
+    "critical": "tuned: the stiffness of bearing b1 is set so that the model's first critical speed is 3268 r/min",
+    "critical_independent": ("by construction: the first critical speed is computed once, from the undamped rotor "
+                             "without friction terms, which μ, T and the SFD damping do not enter"),
+    "no_damping": ("by construction: with nothing but the SFD (off here) to damp the rotor, any rotating (friction) "
+                   "damping destabilises forward whirl from the critical speed on, so the threshold sits at wn "
+                   "whatever μ and T; it fails only where the coupling locks near wn"),
+    "no_damping_bearings": ("can fail: the bearings' damping ({:g} N·s/m in all) is stationary damping, so the "
+                            "threshold lies above wn by an amount that depends on μ and T"),
+    "mu_zero": "by construction: at μ = 0 the friction terms vanish and nothing else in the rig destabilises",
+    "onset": ("structural: the friction's destabilising term grows with μ and the SFD damping stabilises, so the onset "
+              "μ cannot fall as the damping grows; the levels are fractions of the damping that stabilises at "
+              "μ = 0.2, which puts every onset at or below 0.2; it fails only where friction cannot destabilise the "
+              "rotor at all"),
+    "shape": ("trend shape set by no fitted number: it can fail, and does for the clearance law (but the X0 law was "
+              "chosen among these variants because it gives the shapes)"),
+    "row1": "fitted: the residual SFD damping of the unsupplied damper is solved for this row",
+    "row2": "out of sample: predicted with the damping fitted to row 1; nothing is tuned to this row",
+}
+_NEVER_LOCKS = ("fails by construction: without a slip criterion the coupling never locks, so friction acts at "
+                "every torque")
+_SPEED_LOCK = ("a prediction of Eq. 72 evaluated at every speed: whether the coupling locks depends on the speed and "
+               "the eccentricity, not on μT alone")
+
+
+def _statement(res: VariantResult, statement: str, kind: str, why: str, reproduced, value: str,
+               error: float = math.nan) -> dict:
+    return {"variant": res.name, "statement": statement, "kind": kind, "reproduced": bool(reproduced),
+            "model_value": value, "relative_error": error, "why": why}
+
+
 def _finite_thresholds(df):
     return df.loc[~df["censored"], "threshold_speed_rpm"].to_numpy()
 
 
-def score_statements(res: VariantResult) -> list[dict]:
-    """The paper's statements (§6 of paper_notes) checked against a variant's tables."""
+def _decreasing(df: pd.DataFrame, x: str, wn: float) -> list[bool]:
+    """Per damping level: the threshold falls strictly along ``x`` while slipping, by > 1 % of wn
+    (the paper's curves fall by hundreds of r/min; a 1 r/min creep just above wn is the binary
+    behaviour)."""
+    scores = []
+    for _, g in df.groupby("sfd_damping_N_s_per_m"):
+        g = g[(g["friction_torque_ratio"] < 1) & (~g["censored"])].sort_values(x)
+        if len(g) >= 3:
+            th = g["threshold_speed_rpm"].to_numpy()
+            scores.append(bool(np.all(np.diff(th) < 0) and th[0] - th[-1] > 0.01 * wn))
+    return scores
+
+
+def _onset(df: pd.DataFrame, x: str) -> list[float]:
+    """Per damping level (ascending): the smallest ``x`` at which the rotor is unstable."""
+    vals = []
+    for _, g in df.groupby("sfd_damping_N_s_per_m"):
+        unstable = g[~g["censored"]]
+        vals.append(float(unstable[x].min()) if len(unstable) else math.inf)
+    return vals
+
+
+def _shape_predictions(res: VariantResult, wn: float) -> list[dict]:
+    """The trend shapes of Figs. 10(b), 11(b) and 12."""
     t = res.tables
-    out = []
+    s10 = _decreasing(t["fig10b"], "mu", wn)
+    s11 = _decreasing(t["fig11b"], "torque_Nm", wn)
+    s12 = t["fig12"].sort_values("sfd_damping_N_s_per_m")
+    th12 = s12.loc[~s12["censored"], "threshold_speed_rpm"].to_numpy()
+    rises = (len(th12) >= 3 and bool(np.all(np.diff(th12) > 0)) and th12[-1] - th12[0] > 0.02 * wn
+             and bool(s12["censored"].iloc[-1]))
+    return [
+        _statement(res, "with external damping the threshold decreases with μ, by more than 1 % of wn (Fig. 10b)",
+                   PREDICTION, WHY["shape"], bool(s10) and all(s10), f"{sum(s10)}/{len(s10)} damping levels"),
+        _statement(res, "with external damping the threshold decreases with T while slipping, by more than 1 % of wn "
+                   "(Fig. 11b)", PREDICTION, WHY["shape"], bool(s11) and all(s11),
+                   f"{sum(s11)}/{len(s11)} damping levels"),
+        _statement(res, "threshold increases with external damping, by more than 2 % of wn before the rotor is stable "
+                   "(Fig. 12)", PREDICTION, WHY["shape"], rises,
+                   f"stabilising damping {res.stabilising_damping_N_s_per_m:.3g} N·s/m"),
+    ]
 
-    def add(statement, reproduced, value):
-        out.append({"variant": res.name, "statement": statement, "reproduced": bool(reproduced), "model_value": value})
 
+def _construction_checks(res: VariantResult, wn: float) -> list[dict]:
+    """The statements that hold by tuning or by the model's construction (the threshold without
+    external damping only while no bearing is damped: with damped bearings it is a prediction)."""
+    t = res.tables
     wn_all = pd.concat([t["fig10a"], t["fig10b"], t["fig11a"], t["fig12"]])["first_critical_speed_rpm"]
-    wn = float(t["fig10a"]["first_critical_speed_rpm"].iloc[0])
-    add("first critical speed 3268 r/min (±0.5 %)", abs(wn - PAPER_CRITICAL_RPM) / PAPER_CRITICAL_RPM < 0.005, f"{wn:.1f} r/min")
     spread = (wn_all.max() - wn_all.min()) / wn
-    add("first critical speed independent of μ, T and external damping (< 0.5 %)", spread < 0.005, f"spread {spread:.2%}")
     a = pd.concat([t["fig10a"][t["fig10a"]["mu"] > 0], t["fig11a"]])
     a_slip = a[a["friction_torque_ratio"] < 1]
     th = _finite_thresholds(a_slip)
-    ok = len(th) == len(a_slip) and len(th) > 0 and (th.max() - th.min()) < 0.005 * wn and th.min() > wn * 0.999 and th.max() < wn * 1.03
-    add("no external damping: threshold just above the critical speed, independent of μ and T", ok,
-        f"{th.min():.0f}–{th.max():.0f} r/min" if len(th) else "no threshold")
+    just_above = (len(th) == len(a_slip) and len(th) > 0 and (th.max() - th.min()) < 0.005 * wn
+                  and th.min() > wn * 0.999 and th.max() < wn * 1.03)
     zero = t["fig10a"][t["fig10a"]["mu"] == 0]
-    add("μ = 0 (no friction): stable", bool(zero["censored"].all()), zero["status"].iloc[0] if len(zero) else "-")
+    on = _onset(t["fig10b"], "mu")
+    crit_err = (wn - PAPER_CRITICAL_RPM) / PAPER_CRITICAL_RPM
+    c_bearings = res.bearing_damping_N_s_per_m
+    no_damping = (CONSISTENCY, WHY["no_damping"]) if not c_bearings > 0 else (
+        PREDICTION, WHY["no_damping_bearings"].format(c_bearings))
+    return [
+        _statement(res, "first critical speed 3268 r/min (±0.5 %)", CONSISTENCY, WHY["critical"],
+                   abs(crit_err) < 0.005, f"{wn:.1f} r/min", crit_err),
+        _statement(res, "first critical speed independent of μ, T and external damping (< 0.5 %)", CONSISTENCY,
+                   WHY["critical_independent"], spread < 0.005, f"spread {spread:.2%}"),
+        _statement(res, "no external damping: threshold just above the critical speed, independent of μ and T",
+                   *no_damping, just_above,
+                   f"{th.min():.0f}–{th.max():.0f} r/min" if len(th) else "no threshold"),
+        _statement(res, "μ = 0 (no friction): stable", CONSISTENCY, WHY["mu_zero"], bool(zero["censored"].all()),
+                   zero["status"].iloc[0] if len(zero) else "-"),
+        _statement(res, "stable until μ exceeds a value that grows with the damping (Fig. 10b)", CONSISTENCY,
+                   WHY["onset"], len(on) >= 2 and all(b >= a for a, b in zip(on, on[1:])) and on[-1] > on[0],
+                   ", ".join(f"{v:g}" for v in on)),
+    ]
 
-    def decreasing(df, x):
-        scores = []
-        for c, g in df.groupby("sfd_damping_N_s_per_m"):
-            g = g[(g["friction_torque_ratio"] < 1) & (~g["censored"])].sort_values(x)
-            if len(g) >= 3:
-                th = g["threshold_speed_rpm"].to_numpy()
-                # strictly decreasing, and by a visible amount (the paper's curves fall by
-                # hundreds of r/min; a 1 r/min creep just above wn is the binary behaviour)
-                scores.append(bool(np.all(np.diff(th) < 0) and th[0] - th[-1] > 0.01 * wn))
-        return scores
 
-    s10 = decreasing(t["fig10b"], "mu")
-    add("with external damping the threshold decreases with μ, by more than 1 % of wn (Fig. 10b)", bool(s10) and all(s10), f"{sum(s10)}/{len(s10)} damping levels")
-    s11 = decreasing(t["fig11b"], "torque_Nm")
-    add("with external damping the threshold decreases with T while slipping, by more than 1 % of wn (Fig. 11b)", bool(s11) and all(s11),
-        f"{sum(s11)}/{len(s11)} damping levels")
+def _gamma_is_mu_T_over_threshold(df: pd.DataFrame, mu, threshold_Nm: float) -> bool:
+    gamma = df["friction_torque_ratio"].to_numpy(dtype=float)
+    expected = np.asarray(mu, dtype=float) * df["torque_Nm"].to_numpy(dtype=float) / threshold_Nm
+    return bool(len(gamma)) and bool(np.allclose(gamma, expected, rtol=1e-9, atol=0))
 
-    def onset(df, x):
-        vals = []
-        for c, g in df.groupby("sfd_damping_N_s_per_m"):
-            g = g.sort_values(x)
-            unstable = g[~g["censored"]]
-            vals.append(float(unstable[x].min()) if len(unstable) else math.inf)
-        return vals
 
-    on = onset(t["fig10b"], "mu")
-    add("stable until μ exceeds a value that grows with the damping (Fig. 10b)",
-        len(on) >= 2 and all(np.diff(on) >= 0) and on[-1] > on[0], ", ".join(f"{v:g}" for v in on))
-    s12 = t["fig12"].sort_values("sfd_damping_N_s_per_m")
-    th12 = s12.loc[~s12["censored"], "threshold_speed_rpm"].to_numpy()
-    add("threshold increases with external damping, by more than 2 % of wn before the rotor is stable (Fig. 12)",
-        len(th12) >= 3 and bool(np.all(np.diff(th12) > 0)) and th12[-1] - th12[0] > 0.02 * wn and bool(s12["censored"].iloc[-1]),
-        f"stabilising damping {res.stabilising_damping_N_s_per_m:.3g} N·s/m")
-    t4 = t["table4"]
+def _locking_kind(res: VariantResult, table: pd.DataFrame, mu) -> tuple[str, str]:
+    """Kind and reason of a statement about locking, from the variant's slip criterion; under the
+    constant criterion, whether the model's γ and locking really are the arithmetic μT/threshold ≥ 1."""
+    if res.slip_criterion == "none":
+        return CONSISTENCY, _NEVER_LOCKS
+    if res.slip_criterion != "constant":
+        return PREDICTION, _SPEED_LOCK
+    thr = res.slip_threshold_Nm
+    if not len(table):
+        return CONSISTENCY, f"arithmetic γ = μT/{thr:g} N·m ≥ 1 under the constant slip criterion; not evaluated"
+    if not _gamma_is_mu_T_over_threshold(table, mu, thr):
+        return PREDICTION, f"constant slip criterion, but the model's γ is not μT/{thr:g} N·m here: not arithmetic"
+    gamma = table["friction_torque_ratio"].to_numpy(dtype=float)
+    locked = table["locked"].to_numpy(dtype=bool) if "locked" in table else table["model_status"].eq("locked").to_numpy()
+    if not np.all(locked == (gamma >= 1)):
+        return PREDICTION, "constant slip criterion, but the model does not lock exactly where γ ≥ 1: not arithmetic"
+    return CONSISTENCY, (f"arithmetic: γ = μT/{thr:g} N·m (checked: the model's γ equals it), and the constant slip "
+                         "criterion locks the coupling exactly where γ ≥ 1")
+
+
+def _table4_statements(res: VariantResult) -> list[dict]:
+    """Row 1 (fitted), row 2 (predicted) and the stable rows of Table 4."""
+    t4 = res.tables["table4"]
+    out = []
+    for torque, paper in TABLE4[:2]:
+        row = t4[t4["torque_Nm"] == torque].iloc[0]
+        model, err = row["model_threshold_rpm"], row["relative_error"]
+        known = model is not None and not pd.isna(model)
+        err = float(err) if err is not None and not pd.isna(err) else math.nan
+        fitted = torque == TABLE4[0][0]
+        value = (f"{model:.0f} r/min " + ("(fitted)" if fitted else f"({100 * err:+.1f} %)".replace("-", "−"))
+                 if known else str(row["model_status"]))
+        statement = (f"Table 4: {torque:g} N·m threshold {paper:.0f} r/min "
+                     + ("(row 1, fitted: within 0.1 %)" if fitted else "within 5 % (after fitting row 1's residual damping)"))
+        out.append(_statement(res, statement, CONSISTENCY if fitted else PREDICTION,
+                              WHY["row1" if fitted else "row2"], abs(err) < (0.001 if fitted else 0.05), value, err))
     locked = t4[t4["torque_Nm"] >= 3]
-    add("Table 4: stable (locked) at T = 3, 5, 8 N·m", bool((locked["model_status"] == "locked").all()),
-        ", ".join(locked["model_status"].astype(str)))
-    row2 = t4[t4["torque_Nm"] == 1.0].iloc[0]
-    err = row2["relative_error"]
-    add("Table 4: 1 N·m threshold 3519 r/min within 5 % (after fitting row 1's residual damping)",
-        err is not None and not pd.isna(err) and abs(err) < 0.05,
-        f"{row2['model_threshold_rpm']:.0f} r/min" if row2["model_threshold_rpm"] is not None and not pd.isna(row2["model_threshold_rpm"]) else str(row2["model_status"]))
-    s19 = t["fig19b"]
+    known = locked[locked["friction_torque_ratio"].notna()]
+    kind, why = _locking_kind(res, known, 0.2)
+    if len(known) < len(locked):
+        why += " (some rows could not be computed)"
+    elif kind == CONSISTENCY and res.slip_criterion == "constant":
+        why += ": γ = " + ", ".join(f"{g:.2f}" for g in known["friction_torque_ratio"])
+    out.append(_statement(res, "Table 4: stable (locked) at T = 3, 5, 8 N·m", kind, why,
+                          bool((locked["model_status"] == "locked").all()), ", ".join(locked["model_status"].astype(str))))
+    return out
+
+
+def _fig19b_statement(res: VariantResult) -> dict:
+    """Fig. 19(b): the torque from which the coupling stays locked, at μ = 0.2 and 0.8."""
+    s19 = res.tables["fig19b"]
     lock_t = {}
     for m in (0.2, 0.8):
         g = s19[s19.friction_coefficient == m].sort_values("torque_Nm")
-        slipping = g["slipping"].to_numpy()
-        # the torque from which the coupling stays locked (all larger torques locked)
-        last_slip = np.flatnonzero(slipping)
+        last_slip = np.flatnonzero(g["slipping"].to_numpy())  # all larger torques locked
         lock_t[m] = float(g["torque_Nm"].iloc[last_slip[-1] + 1]) if last_slip.size and last_slip[-1] + 1 < len(g) else (
             float(g["torque_Nm"].iloc[0]) if not last_slip.size else math.inf)
-    add("no slip above T = 2.4 N·m at μ = 0.2 and 0.6 N·m at μ = 0.8 (Fig. 19b)",
-        abs(lock_t[0.2] - 2.4) <= 0.1 + 1e-9 and abs(lock_t[0.8] - 0.6) <= 0.1 + 1e-9, f"locked from {lock_t[0.2]:g} / {lock_t[0.8]:g} N·m")
-    return out
+    kind, why = _locking_kind(res, s19, s19["friction_coefficient"])
+    if kind == CONSISTENCY and res.slip_criterion == "constant":
+        why += f", i.e. from T = {res.slip_threshold_Nm:g}/μ = 2.4 and 0.6 N·m (on a 0.1 N·m grid)"
+    return _statement(res, "no slip above T = 2.4 N·m at μ = 0.2 and 0.6 N·m at μ = 0.8 (Fig. 19b)", kind, why,
+                      abs(lock_t[0.2] - 2.4) <= 0.1 + 1e-9 and abs(lock_t[0.8] - 0.6) <= 0.1 + 1e-9,
+                      f"locked from {lock_t[0.2]:g} / {lock_t[0.8]:g} N·m")
+
+
+def score_statements(res: VariantResult) -> list[dict]:
+    """The paper's statements (§6 of paper_notes) checked against a variant's tables, each with
+    its kind: a ``prediction`` can fail (no number was fitted or tuned to it), a ``consistency``
+    check holds by tuning or by construction; ``why`` says which. Predictions come first."""
+    wn = float(res.tables["fig10a"]["first_critical_speed_rpm"].iloc[0])
+    table4 = _table4_statements(res)
+    return (_shape_predictions(res, wn) + [table4[1]] + _construction_checks(res, wn)
+            + [table4[0], table4[2], _fig19b_statement(res)])
 
 
 # --- figures ---------------------------------------------------------------------------------
@@ -242,11 +369,12 @@ def score_statements(res: VariantResult) -> list[dict]:
 def run_paper_figures(study: Any, rig: Rig, out_dir: str | Path, quiet: bool = False,
                       variants: Mapping[str, Mapping[str, Any]] | None = None) -> pd.DataFrame:
     """Compute every variant, write CSV and PNG per figure under ``out_dir/<variant>/``, plus
-    ``statements.csv`` (the paper's statements × variants) and ``summary.md``. Returns the
-    statements table. ``study`` may carry a ``variants`` list (names of :data:`VARIANTS`)."""
+    ``statements.csv`` (the paper's statements × variants, each with its ``kind`` and ``why``) and
+    the page (``index.html``, ``summary.md``). Returns the statements table. ``study`` may carry a
+    ``variants`` list (names of :data:`VARIANTS`)."""
     from uqspline.report.figures import save_figure
-    from uqspline.report.sections.paper_figures import figures, summary_markdown
-    from uqspline.util.atomic import atomic_write_dataframe, atomic_write_text
+    from uqspline.report.sections.paper_figures import figures, page
+    from uqspline.util.atomic import atomic_write_dataframe
 
     options = study.tables.get("paper_figures", {}) if hasattr(study, "tables") else dict(study or {})
     chosen = variants or {k: VARIANTS[k] for k in options.get("variants", VARIANTS)}
@@ -265,7 +393,7 @@ def run_paper_figures(study: Any, rig: Rig, out_dir: str | Path, quiet: bool = F
         for key, fig in figures(r).items():
             save_figure(fig, out / r.name / f"{key}.png")
     atomic_write_dataframe(statements, out / "statements.csv")
-    atomic_write_text(out / "summary.md", summary_markdown(results, statements))
+    page(results, statements, figure_dir=out).write(out)
     return statements
 
 
@@ -280,7 +408,13 @@ def validate(study: Any) -> None:
 
 def run(run: Any) -> Mapping[str, Any] | None:
     """``kind = "paper_figures"``: :func:`run_paper_figures` on the study's rig."""
+    from uqspline.report.sections.paper_figures import headline, scorecard
+
     statements = run_paper_figures(run.study, run.study.rig, run.output_dir, run.quiet)
-    reproduced = statements.groupby("variant", sort=False)["reproduced"]
+    card = scorecard(statements)
+    errors = {str(r.variant): float(r.table4_1Nm_relative_error) for r in card.itertuples()}
     return {"returned": {"rows": len(statements), "columns": [str(c) for c in statements.columns]},
-            "headline": {"statements_reproduced": {str(v): f"{int(g.sum())}/{len(g)}" for v, g in reproduced}}}
+            "headline": {"scorecard": headline(statements),
+                         "predictions": dict(zip(card["variant"], card["predictions"])),
+                         "consistency": dict(zip(card["variant"], card["consistency"])),
+                         "table4_1Nm_relative_error": {k: (v if math.isfinite(v) else None) for k, v in errors.items()}}}

@@ -15,6 +15,7 @@ import numpy as np
 import pandas as pd
 
 from uqspline.forward import forward
+from uqspline.physics.model import build_model
 from uqspline.rig import Rig
 
 __all__ = ["RigConstants", "forward_samples", "rig_constants", "sfd_damping"]
@@ -37,6 +38,9 @@ class RigConstants:
     sfd_pure_oil_damping_N_s_per_m : C_pureoil of Eq. 73.
     sfd_reference_pressure_Pa, sfd_vapour_pressure_Pa, sfd_ambient_pressure_Pa : P0, Pv and the
         ambient pressure of Eq. 74 (absolute; the supply pressure is gauge).
+    sfd_flooded_from_gauge_Pa : under ``sfd.film = "auto"`` the gauge supply pressure from which
+        the film is full (2π, twice the cavitated damping; the peak dynamic pressure,
+        :func:`uqspline.physics.sfd.flooded_film`); inf when the film never changes.
     amplitude_law : the rig's ``model.amplitude_law``.
     speed_range_rpm : the rig's analysed range.
     """
@@ -51,6 +55,7 @@ class RigConstants:
     sfd_ambient_pressure_Pa: float
     amplitude_law: str
     speed_range_rpm: tuple[float, float]
+    sfd_flooded_from_gauge_Pa: float = float("inf")
 
 
 def rig_constants(rig: Rig) -> RigConstants:
@@ -72,6 +77,12 @@ def rig_constants(rig: Rig) -> RigConstants:
     if out["status"] == "failed":
         raise ValueError(f"the rig's forward model fails at mu = 0: {out['message']}")
     amb = float(s.get("ambient_pressure_Pa", sfdlib.STANDARD_ATMOSPHERE_PA))
+    sfd_model = build_model(rig).sfd
+    flooded_from = float("inf")
+    if sfd_model.film_auto and not bool(sfd_model.flooded(0.0)):
+        flooded_from = float(sfdlib.peak_dynamic_pressure(sfd_model.geometry, sfd_model.viscosity_Pa_s,
+                                                          sfd_model.dynamic_pressure_whirl_rad_s,
+                                                          sfd_model.dynamic_pressure_orbit_ratio))
     m = d.get("model", {})
     lo, hi = d["operating"]["speed_range_rpm"]
     return RigConstants(
@@ -85,6 +96,7 @@ def rig_constants(rig: Rig) -> RigConstants:
         sfd_ambient_pressure_Pa=amb,
         amplitude_law=str(m.get("amplitude_law", "X0")),
         speed_range_rpm=(float(lo), float(hi)),
+        sfd_flooded_from_gauge_Pa=flooded_from,
     )
 
 
@@ -93,13 +105,19 @@ def sfd_damping(gas_fraction, supply_pressure_gauge_Pa, constants: RigConstants,
 
     ``β = β0 (P0 − Pv) / (β0 (P0 − Pv) + (1 − β0)(P − Pv))`` with P = ambient + supply (absolute),
     then ``(1 − β) C_pureoil``. The same reading as :func:`uqspline.physics.sfd.sfd_damping`, written
-    with ``+ - * /`` only so that ``xp = pytensor.tensor`` works (a test checks it against the
-    forward model). At zero supply P = P0 and β = β0.
+    with ``+ - * /`` and ``where`` only so that ``xp = pytensor.tensor`` works (a test checks it
+    against the forward model). At zero supply P = P0 and β = β0. Under ``film = "auto"`` the
+    damping doubles from ``constants.sfd_flooded_from_gauge_Pa`` on (the full film).
     """
     p0 = constants.sfd_reference_pressure_Pa - constants.sfd_vapour_pressure_Pa
     p = constants.sfd_ambient_pressure_Pa + supply_pressure_gauge_Pa - constants.sfd_vapour_pressure_Pa
     beta = gas_fraction * p0 / (gas_fraction * p0 + (1.0 - gas_fraction) * p)
-    return (1.0 - beta) * constants.sfd_pure_oil_damping_N_s_per_m
+    c = (1.0 - beta) * constants.sfd_pure_oil_damping_N_s_per_m
+    if not np.isfinite(constants.sfd_flooded_from_gauge_Pa):
+        return c
+    if isinstance(supply_pressure_gauge_Pa, (int, float, np.number, np.ndarray)):  # known pressures: a factor
+        return c * (1.0 + (np.asarray(supply_pressure_gauge_Pa) >= constants.sfd_flooded_from_gauge_Pa))
+    return xp.where(supply_pressure_gauge_Pa >= constants.sfd_flooded_from_gauge_Pa, 2.0 * c, c)
 
 
 def forward_samples(constants: RigConstants, mu, torque_Nm, clearance_scale, supply_gauge_Pa,

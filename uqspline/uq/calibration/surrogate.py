@@ -243,7 +243,10 @@ def _fit_margin(rig: Rig, space: InputSpace, design: pd.DataFrame, samples: pd.D
     if spread > 1e-6 * wn:
         raise ValueError(f"the first critical speed varies by {spread:.3g} r/min over the design; "
                          "the surrogate's root in wn/Omega needs one wn")
-    margin = out["stability_margin"].rename(f"log_decrement_{speed_rpm:g}rpm")
+    # The first forward mode's log decrement: smooth, and the mode whose root is the threshold
+    # on the rigs this surrogate is for; validate_surrogate checks the thresholds it implies
+    # against the full model's, which watches every mode.
+    margin = out["first_forward_log_decrement"].rename(f"log_decrement_{speed_rpm:g}rpm")
     return PolynomialChaos(space, degree=tuple(degree)).fit(design, margin)
 
 

@@ -48,11 +48,11 @@ with :mod:`.critical`, :mod:`.surrogate` and :mod:`.actions` (every number of th
 """
 from uqspline.studies.kinds.risk.analyse import CURVE_FILE
 from uqspline.studies.kinds.risk.config import risk_config, validate
-from uqspline.studies.kinds.risk.plan import DRAW, LABELS, load_input_source, plan_risk_design
+from uqspline.studies.kinds.risk.plan import DRAW, LABELS, load_input_source, plan_risk_design, status_blocks
 from uqspline.studies.kinds.risk.run import RUNS_FILE, STORE_FILE, run, run_risk_study
 from uqspline.uq.risk.config import InputSource, MapSpec, RiskConfig
 
 __all__ = [
     "CURVE_FILE", "DRAW", "InputSource", "LABELS", "MapSpec", "RUNS_FILE", "RiskConfig", "STORE_FILE",
-    "load_input_source", "plan_risk_design", "risk_config", "run", "run_risk_study", "validate",
+    "load_input_source", "plan_risk_design", "risk_config", "run", "run_risk_study", "status_blocks", "validate",
 ]

@@ -135,8 +135,8 @@ def log_decrement_table(cfg: RiskConfig, blocks: tuple[tuple[str, pd.DataFrame],
     for block_name, frame in blocks:
         if frame.empty:
             continue
-        for column, what in (("stability_margin", "first forward mode (stability_margin)"),
-                             ("min_log_decrement", "least stable mode, all modes (min_log_decrement)")):
+        for column, what in (("first_forward_log_decrement", "first forward mode (first_forward_log_decrement)"),
+                             ("stability_margin", "least stable mode, all modes (stability_margin)")):
             c = log_decrement_check(frame[column].to_numpy(dtype=float), cfg.log_decrement_minimum, cfg.confidence)
             e = estimate_row(~c.passes, cfg.confidence, "P(log dec below the limit)")
             rows.append({"samples": block_name, "log_decrement_of": what, "median": float(frame[column].median()),

@@ -312,6 +312,30 @@ def confirmation_plan(cfg: RiskConfig, study: Any, source: InputSource, runs: pd
     return pd.concat(blocks, ignore_index=True) if blocks else None
 
 
+def block_names(plan: pd.DataFrame) -> pd.Series:
+    """The block of each row as ``uqspline status`` names it: ``reference``, ``map torque``,
+    ``envelope``, ``critical``, ``confirm map torque`` (stage 2)."""
+    names = plan["block"].astype(str).where(plan["map"].astype(str) == "", plan["block"].astype(str) + " " + plan["map"].astype(str))
+    return names.where(plan["stage"] != 2, "confirm " + names)
+
+
+def status_blocks(study: Any) -> list[tuple[str, pd.DataFrame]]:
+    """The stage-1 blocks of a risk study (name, model samples), before anything runs; the
+    confirmations depend on the stage-1 results and are counted once recorded."""
+    from uqspline.studies.kinds.risk.config import risk_config
+
+    cfg = risk_config(study)
+    design = plan_risk_design(cfg, study, load_input_source(cfg, study))
+    return [(str(name), rows[model_columns(rows)]) for name, rows in design.groupby(block_names(design), sort=False)]
+
+
+def model_columns(frame: pd.DataFrame) -> list[str]:
+    """The columns of a block that the forward function reads (no labels, no lubrication inputs
+    (their μ is a column), no posterior draw index, none left empty by the block)."""
+    return [c for c in frame.columns if c not in LABELS and c not in LUBRICATION_INPUTS and c != DRAW
+            and frame[c].notna().all()]
+
+
 def unstable(rows: pd.DataFrame, speed_rpm: float) -> np.ndarray:
     """Unstable at ``speed_rpm``: a threshold found at or below it (censored rows are stable up
     to the top of the analysed range, which the speeds of this module never exceed)."""

@@ -22,9 +22,11 @@ from uqspline import __version__
 from uqspline.physics.lubrication import LUBRICATION_INPUTS
 from uqspline.report.sections.risk import add_provenance, risk_report
 from uqspline.rig import Rig, load_rig
+from uqspline.studies.kinds.risk.campbell import CAMPBELL_FILE, campbell_table, envelope_map
 from uqspline.studies.kinds.risk.analyse import CURVE_FILE, analyse, extra_files, headline, seeds, shown
 from uqspline.studies.kinds.risk.config import risk_config
-from uqspline.studies.kinds.risk.plan import DRAW, LABELS, confirmation_plan, load_input_source, plan_risk_design
+from uqspline.studies.kinds.risk.plan import (LABELS, block_names, confirmation_plan, load_input_source,
+                                              model_columns, plan_risk_design)
 from uqspline.studies.store import FAILED, EvaluationStore, context_hash, evaluation_keys
 from uqspline.uq.risk.config import InputSource, RiskConfig
 from uqspline.util.atomic import atomic_write_dataframe
@@ -36,11 +38,6 @@ __all__ = ["RUNS_FILE", "STORE_FILE", "run", "run_risk_study"]
 
 RUNS_FILE = "runs.parquet"
 STORE_FILE = "store.sqlite"
-
-
-def _model_columns(frame: pd.DataFrame) -> list[str]:
-    return [c for c in frame.columns if c not in LABELS and c not in LUBRICATION_INPUTS and c != DRAW
-            and frame[c].notna().all()]
 
 
 class _Runner:
@@ -96,14 +93,15 @@ class _Runner:
         signature = plan[[c for c in plan.columns if c not in LABELS]].notna().apply(tuple, axis=1)
         parts = []
         with EvaluationStore(self.store_path) as store:
-            for _, rows in plan.groupby(signature, sort=False):
-                samples = rows[_model_columns(rows)]
+            for (block, _), rows in plan.groupby([block_names(plan), signature], sort=False):
+                samples = rows[model_columns(rows)]
                 keys = evaluation_keys(self.context, samples)
                 known = store.fetch(keys, include_failed=not retry)
                 runner = self._executor() if any(k not in known for k in keys) else None
                 results, summary = evaluate(self.model, samples, context=self.context, store=store,
                                             executor=runner, chunk_size=chunk, progress=not self.quiet,
-                                            description=description, retry_failed=retry)
+                                            description=f"{description} {block}", retry_failed=retry,
+                                            block=block)
                 self.summaries.append(summary)
                 results = results.rename(columns={c: f"{c}_out" for c in results.columns if c in rows.columns})
                 parts.append(pd.concat([rows, results], axis=1))
@@ -223,8 +221,8 @@ def run_risk_study(config: Any, rig: Any, out_dir: str | os.PathLike, quiet: boo
     rig : Rig, path or None
         The rig after the study's ``[overrides]`` (None: the study's own).
     out_dir : path
-        Output folder: ``index.html``, ``summary.md``, ``table-N.csv``, ``figure-N.png``,
-        ``runs.parquet`` and the evaluation store ``store.sqlite`` (a rerun reuses it).
+        Output folder: ``index.html``, ``summary.md``, one CSV per table (named by its caption),
+        ``figure-N.png``, ``campbell.csv``, ``runs.parquet`` and the evaluation store ``store.sqlite`` (a rerun reuses it).
     quiet : bool
         No progress bars.
     executor : executor object, kind name, ExecutionSpec or None
@@ -251,6 +249,9 @@ def run_risk_study(config: Any, rig: Any, out_dir: str | os.PathLike, quiet: boo
     t = time.perf_counter()
     stage(log, 3, 4, "analysis: probabilities with their bounds, threshold distribution, surrogate, drivers")
     results = analyse(cfg, study, source, runs, timings)
+    t_campbell = time.perf_counter()
+    results = dataclasses.replace(results, campbell=campbell_table(study, runs), envelope_map=envelope_map(cfg, runs))
+    timings["campbell_s"] = time.perf_counter() - t_campbell
     report = risk_report(results)
     timings["analysis_s"] = time.perf_counter() - t
     timings["total_s"] = time.perf_counter() - started
@@ -261,6 +262,8 @@ def run_risk_study(config: Any, rig: Any, out_dir: str | os.PathLike, quiet: boo
     index = report.write(out)
     for name, frame in extra_files(results).items():
         atomic_write_dataframe(frame, out / name)
+    if results.campbell is not None:
+        atomic_write_dataframe(results.campbell, out / CAMPBELL_FILE)
     timings["write_s"] = time.perf_counter() - t
     numbers = headline(results)
     if source.file:  # the page and summary.json read the same in any clone
@@ -270,7 +273,7 @@ def run_risk_study(config: Any, rig: Any, out_dir: str | os.PathLike, quiet: boo
         "headline": numbers, "counts": counts, "timings": timings, "seeds": seeds(study),
         "input_source": {"kind": source.kind, "file": str(source.file) if source.file else None,
                          "sha256": source.file_sha256},
-        "outputs": ["index.html", "summary.md", RUNS_FILE, CURVE_FILE, STORE_FILE], "executor": runner.executor_info,
+        "outputs": ["index.html", "summary.md", RUNS_FILE, CURVE_FILE, CAMPBELL_FILE, STORE_FILE], "executor": runner.executor_info,
         "results": runs,
     }
 

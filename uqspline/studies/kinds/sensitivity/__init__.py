@@ -29,7 +29,8 @@ margin and from classifiers of the status, each beside the plain frequency in th
 
 Modules: :mod:`.config` (the analyses a study asks for, ``validate``), :mod:`.evaluations`,
 :mod:`.analyses`, :mod:`.probabilities`, :mod:`.results`, :mod:`.write` (the page itself is
-:mod:`uqspline.report.sections.sensitivity`), :mod:`.run`.
+:mod:`uqspline.report.sections.sensitivity`), :mod:`.run`, :mod:`.status` (the blocks
+``uqspline status`` counts).
 """
 from uqspline.report.sections.sensitivity import OUTPUT_MEANINGS, STATUS_MEANINGS
 from uqspline.report.sections.sensitivity_figures import (
@@ -45,6 +46,7 @@ from uqspline.studies.kinds.sensitivity.config import (
 )
 from uqspline.studies.kinds.sensitivity.results import StudyResult, SurrogateOutcome
 from uqspline.studies.kinds.sensitivity.run import run, run_sensitivity_study
+from uqspline.studies.kinds.sensitivity.status import status_blocks
 from uqspline.uq.sensitivity import pawn_noise_level
 
 __all__ = [
@@ -60,6 +62,7 @@ __all__ = [
     "plot_morris",
     "run",
     "run_sensitivity_study",
+    "status_blocks",
     "study_config",
     "validate",
 ]

@@ -103,7 +103,7 @@ class Evaluations:
         results, summary = evaluate(
             self.model, model_samples, context=self.context, store=self.store, executor=runner,
             chunk_size=self.chunk_size, progress=not self.quiet,
-            description=f"{self.cfg.name}: {stage}", retry_failed=self.retry_failed,
+            description=f"{self.cfg.name}: {stage}", retry_failed=self.retry_failed, block=stage,
         )
         self._record(stage, samples, results, summary, keys, started)
         self._memo.append((samples.copy(), results))

@@ -29,6 +29,7 @@ from uqspline.studies.kinds.sensitivity.evaluations import Evaluations
 from uqspline.studies.kinds.sensitivity.probabilities import probabilities
 from uqspline.studies.kinds.sensitivity.results import StudyResult
 from uqspline.studies.kinds.sensitivity.write import (
+    write_report,
     write_results_json,
     write_summary,
     write_tables,
@@ -153,6 +154,7 @@ def run_sensitivity_study(study: Study, out_dir: str | os.PathLike | None = None
     res["timings"] = timings
     summary = _summary_line(cfg, res, ev, timings["total_s"], out)
     files.append(write_summary(cfg, out, res))
+    files.append(_timed(timings, "report_s", write_report, cfg, out, res, files))
     result = StudyResult(cfg, out, res["sobol"], res["convergence"], res["morris"], res["pawn"], res["surrogates"],
                          res["comparison"], res["probabilities"], res["runs"], res["refused"],
                          files + ["results.json"], timings, summary)

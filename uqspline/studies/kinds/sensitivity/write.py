@@ -13,6 +13,8 @@ import pandas as pd
 
 from uqspline.report.figures import save_figure
 from uqspline.report.sections.sensitivity import summary_markdown
+from uqspline.report.sections.sensitivity_page import (figure_caption, sensitivity_report, sensitivity_verdict,
+                                                       verdict_markdown)
 from uqspline.report.sections.sensitivity_figures import (
     plot_index_comparison,
     plot_morris,
@@ -36,7 +38,10 @@ from uqspline.util.atomic import (
     atomic_write_text,
 )
 
-__all__ = ["inputs_table", "write_results_json", "write_summary", "write_tables"]
+__all__ = ["REPORT_FOLDER", "inputs_table", "write_report", "write_results_json", "write_summary", "write_tables"]
+
+#: The folder of the HTML page (``report/index.html``) inside the study's output folder.
+REPORT_FOLDER = "report"
 
 
 def _safe(name: str) -> str:
@@ -168,14 +173,31 @@ def write_tables(cfg: StudyConfig, out: Path, res: dict[str, Any], figures: bool
     return w.files
 
 
+def _records(res: dict[str, Any]) -> list[dict[str, Any]]:
+    return [{f: v for f, v in surrogate_record(x).items() if f not in RUN_RECORD_FIELDS}
+            for x in res["surrogates"].values()]
+
+
 def write_summary(cfg: StudyConfig, out: Path, res: dict[str, Any]) -> str:
-    """``summary.md`` (:func:`uqspline.report.sections.sensitivity.summary_markdown`); returns its name."""
-    records = [{f: v for f, v in surrogate_record(x).items() if f not in RUN_RECORD_FIELDS}
-               for x in res["surrogates"].values()]
+    """``summary.md``: the verdict of the page, then
+    :func:`uqspline.report.sections.sensitivity.summary_markdown`; returns its name."""
+    records = _records(res)
     text = summary_markdown(cfg, {**res, "runs": committed(res["runs"])}, inputs=inputs_table(cfg.space),
                             seeds=seeds(cfg), records=records)
-    atomic_write_text(out / "summary.md", text)
+    title, rest = text.split("\n", 1)
+    verdict = verdict_markdown(sensitivity_verdict(res, records))
+    atomic_write_text(out / "summary.md", f"{title}\n\n{verdict}\n{rest}")
     return "summary.md"
+
+
+def write_report(cfg: StudyConfig, out: Path, res: dict[str, Any], files: list[str]) -> str:
+    """The HTML page ``report/index.html`` (with its tables and figures beside it,
+    :func:`uqspline.report.sections.sensitivity_page.sensitivity_report`); returns its folder."""
+    figures = [(out / f, figure_caption(f)) for f in files if f.endswith(".png")]
+    report = sensitivity_report(f"{cfg.kind.capitalize()} study {cfg.name}", {**res, "runs": committed(res["runs"])},
+                                inputs=inputs_table(cfg.space), records=_records(res), figures=figures)
+    report.write(out / REPORT_FOLDER)
+    return f"{REPORT_FOLDER}/"
 
 
 def write_results_json(result: StudyResult) -> None:

@@ -67,7 +67,7 @@ class _Context:
         if len(samples) == 0:
             return thresholds_of(keep, pd.DataFrame({"status": [], "censored": [], "threshold_speed_rpm": []}),
                                  s.constants, s.surrogate.speed_limit_rpm)
-        result = self.run.evaluate(samples, description=f"{self.run.study.name}: {label}")
+        result = self.run.evaluate(samples, description=f"{self.run.study.name}: {label}", block=label)
         return thresholds_of(keep, result.results, s.constants, s.surrogate.speed_limit_rpm)
 
 

@@ -9,7 +9,7 @@
 | ``linear_gaussian_check.csv`` | the estimators against the closed forms |
 | ``campaign.csv``, ``campaign_summary.csv`` | the simulated campaign per replication and strategy, and its means and ratios |
 | ``test_plan.json`` | settings, sources (file hashes), frozen parameters, forward-run counts, headline numbers (what the outputs are the results of: no wall times, which go to the runner's ``run.json``) |
-| ``index.html``, ``summary.md``, ``table-N.csv``, ``figure-N.png`` | the report (:mod:`uqspline.report.sections.test_plan`) |
+| ``index.html``, ``summary.md``, one CSV per table (named by its caption), ``figure-N.png`` | the report (:mod:`uqspline.report.sections.test_plan`) |
 """
 from __future__ import annotations
 
