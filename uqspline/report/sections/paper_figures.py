@@ -143,6 +143,16 @@ def _verdict(report: Report, card: pd.DataFrame) -> list[str]:
     answer += ". The consistency checks hold by tuning or construction and are counted apart."
     heads = [Headline(str(r.variant), f"predictions {r.predictions}, consistency {r.consistency}",
                       float(r.predictions_held)) for r in lead.itertuples()]
+    if math.isfinite(err):
+        heads.append(Headline(f"Table 4 at 1 N·m, {first['variant']} (the out-of-sample number)",
+                              f"{PAPER_ROW2_RPM * (1 + err):.0f} against the paper's {PAPER_ROW2_RPM:.0f} r/min "
+                              f"({_signed_percent(err)}; the paper's test-to-test scatter is not given)",
+                              PAPER_ROW2_RPM * (1 + err)))
+    if len(others):
+        best_other = others.sort_values("predictions_held", ascending=False).iloc[0]
+        heads.append(Headline(f"best other variant, {best_other['variant']}",
+                              f"predictions {best_other['predictions']}, consistency {best_other['consistency']}",
+                              float(best_other["predictions_held"])))
     report.set_verdict(
         "Which model form reproduces the paper?", answer, heads,
         caveat=("Table 4 at 1 N·m is the one number predicted out of sample (one residual damping is fitted to "
