@@ -84,3 +84,29 @@ def test_calibration_status_has_one_block_per_sampler_run_done_when_its_posterio
     out = capsys.readouterr().out
     assert "sampler nuts_surrogate " in out and "(runs)" in out
     assert sorted(os.listdir(tmp_path / "out")) == ["posterior_nuts_surrogate.nc"]
+
+
+def test_a_block_whose_design_repeats_a_point_is_complete_once_every_distinct_point_ran(tmp_path):
+    """The committed sensitivity study's Morris design has 320 rows and 319 distinct points: once
+    its run recorded the block, status counts the distinct ones (nothing remains), not the rows."""
+    from uqspline.studies.runner import _status_blocks
+
+    from uqspline.studies.records import evaluation_keys
+
+    store_path = tmp_path / "store.sqlite"
+    design = pd.DataFrame({"x": [1.0, 2.0, 1.0]})  # 3 rows planned, one point repeated
+    with EvaluationStore(store_path) as store:
+        store.record_block("ctx", "morris", evaluation_keys("ctx", design))
+        store.put("ctx", design.iloc[:2], pd.DataFrame({"y": [1.0, 2.0], "status": ["ok", "ok"], "message": ["", ""]}))
+
+    class Kind:
+        @staticmethod
+        def status_blocks(study):
+            return [("morris", {"planned": 3}), ("validation", {"planned": 4})]
+
+    with EvaluationStore(store_path, read_only=True) as store:
+        blocks = {b["block"]: b for b in _status_blocks(None, Kind, store, "ctx")}
+    assert blocks["morris"] == {"block": "morris", "planned": 2, "done": 2, "failed": 0, "remaining": 0,
+                                "unit": "evaluations"}
+    assert blocks["validation"] == {"block": "validation", "planned": 4, "done": 0, "failed": 0, "remaining": 4,
+                                    "unit": "evaluations"}

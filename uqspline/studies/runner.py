@@ -395,7 +395,9 @@ def _status_blocks(study: Study, kind: StudyKind, store: EvaluationStore | None,
                         "remaining": row["planned"] - row["done"] - row["failed"], "unit": row["unit"]})
         else:
             seen = recorded.get(name, {"done": 0, "failed": 0})
-            planned_n = max(int(what["planned"]), seen.get("planned", 0))
+            # a block a run has recorded knows its distinct evaluations (a design may repeat a
+            # point: Morris trajectories can share one); before that, the design's row count
+            planned_n = int(seen["planned"]) if name in recorded else int(what["planned"])
             out.append({"block": name, "planned": planned_n, "done": seen["done"], "failed": seen["failed"],
                         "remaining": max(planned_n - seen["done"] - seen["failed"], 0), "unit": "evaluations"})
     named = {b["block"] for b in out}
