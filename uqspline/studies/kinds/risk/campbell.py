@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 
 from uqspline.physics.assembly import build_model
-from uqspline.physics.model import OperatingPoints, make_evaluator
+from uqspline.physics.model import OperatingPoints, first_forward_log_decrement, make_evaluator
 from uqspline.physics.stability import log_decrement
 from uqspline.studies.kinds.risk.plan import unstable
 from uqspline.studies.store import FAILED
@@ -35,14 +35,14 @@ _RPM = 2.0 * np.pi / 60.0
 
 def _forward_mode(lam: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per row of ``lam`` (..., 2n): whirl frequency (rad/s) and log decrement of the first
-    forward mode (the lowest-frequency underdamped forward eigenvalue), and the smallest log
+    forward mode (the lowest-frequency underdamped forward eigenvalue, as
+    :func:`uqspline.physics.model.first_forward_log_decrement` picks it), and the smallest log
     decrement of the underdamped forward modes."""
     ok = np.isfinite(lam) & (lam.imag > 0) & (np.abs(lam.real) < lam.imag)
-    k = np.argmin(np.where(ok, lam.imag, np.inf), axis=-1)
-    first = np.take_along_axis(lam, k[..., None], axis=-1)[..., 0]
     some = ok.any(axis=-1)
+    whirl = np.min(np.where(ok, lam.imag, np.inf), axis=-1)
     delta = np.where(ok, log_decrement(np.where(ok, lam, 1j)), np.inf)
-    return (np.where(some, first.imag, np.nan), np.where(some, log_decrement(first), np.nan),
+    return (np.where(some, whirl, np.nan), first_forward_log_decrement(lam),
             np.where(some, delta.min(axis=-1), np.nan))
 
 
