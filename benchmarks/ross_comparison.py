@@ -54,8 +54,10 @@ Modelling differences (uqspline against ROSS 2.3):
 * Timings are CPU-time medians (with min–max) of interleaved runs — each round runs uqspline full,
   uqspline reduced and ROSS once, so a change of the shared machine's load hits all alike — on one
   BLAS thread (``threadpoolctl``), printed with the load average. The fair ratio is full-order
-  uqspline against ROSS (same finite-element rotor, same grid, same tolerance; the reduced model's
-  threshold differs from the full one by more than the tolerance on this rotor). Model building (uqspline
+  uqspline against ROSS (same finite-element rotor, same grid, same tolerance); the reduced
+  model (the converged basis ``forward`` solves) is printed beside it with its own difference
+  from ROSS, and its ratio counts as like-for-like only when that difference is within the
+  tolerance (the line says which). Model building (uqspline
   ``prepare``, ROSS ``Rotor``) and ROSS's import (about 5 s) are outside the timed searches and
   reported separately.
 """
@@ -150,12 +152,14 @@ def rotor_without_splines_rig(rig, q_N_per_m: float | None = None):
 
 def uqspline_systems(model):
     """The prepared systems of the rotor without splines (all couplings rigid), full and reduced,
-    plus the all-elastic one that an evaluator needs as its key (it is never used here)."""
-    from uqspline.physics.model import prepare
+    plus the all-elastic one that an evaluator needs as its key (it is never used here). The
+    reduced ones are the basis ``forward`` would solve: enriched until it has converged at the
+    rig's operating point (``prepare_systems``), its cross-coupled stiffness included."""
+    from uqspline.physics.model import prepare, prepare_systems
 
     nc = len(model.couplings)
-    return {reduced: {(False,) * nc: prepare(model, reduced=reduced), (True,) * nc: prepare(model, (True,) * nc, reduced=reduced)}
-            for reduced in (False, True)}
+    full = {(False,) * nc: prepare(model, reduced=False), (True,) * nc: prepare(model, (True,) * nc, reduced=False)}
+    return {False: full, True: prepare_systems(model, True)}
 
 
 def rigid_system(systems, reduced: bool):
@@ -586,6 +590,12 @@ def print_fair_ratios(r: dict) -> None:
               f"ROSS {r['threshold_time_s_ross'] * 1e3:.1f} ms ({spread('threshold_time_spread_s_ross')}): "
               f"{r['threshold_time_ratio_full']:.1f}x; thresholds differ by {_fmt(diff, '+.3f')} r/min "
               f"(tolerance {r['threshold_tolerance_rpm']:g} r/min)")
+        red = r.get("threshold_diff_rpm_reduced")
+        equal = red is not None and abs(red) <= r["threshold_tolerance_rpm"]
+        print(f"    threshold, reduced uqspline (the converged basis forward solves): "
+              f"{r['threshold_time_s_uqspline_reduced'] * 1e3:.2f} ms ({spread('threshold_time_spread_s_uqspline_reduced')}): "
+              f"{r['threshold_time_ratio_reduced']:.1f}x; differs from ROSS by {_fmt(red, '+.3f')} r/min: "
+              f"{'within' if equal else 'NOT within'} the tolerance, {'a' if equal else 'not a'} like-for-like ratio")
 
 
 def main(argv=None) -> int:

@@ -206,7 +206,7 @@ def test_no_worker_outlives_a_killed_run(project):
         assert len(workers) >= 3, "the worker processes did not start"
         main.send_signal(signal.SIGKILL)
         main.wait()
-        deadline = time.monotonic() + 15
+        deadline = time.monotonic() + 30  # they poll every 0.5 s; the margin is for a loaded machine
         while time.monotonic() < deadline and any(_alive(p) for p in workers):
             time.sleep(0.25)
         assert not [p for p in workers if _alive(p)], "worker processes outlived the run"

@@ -90,7 +90,8 @@ def test_kxy_drives_forward_whirl_and_minus_kxy_backward():
         assert growing.size >= 2 and np.all(np.sign(growing.imag) == direction)
 
 
-@pytest.mark.parametrize("rig_file", ["dai2023.toml", "turboshaft_two_splines.toml", "jeffcott_internal_damping.toml"])
+@pytest.mark.parametrize("rig_file", ["dai2023.toml", pytest.param("turboshaft_two_splines.toml", marks=pytest.mark.slow),
+                                      "jeffcott_internal_damping.toml"])
 def test_isotropic_rigs_agree_in_both_formulations(rig_file):
     """``formulation = "real"`` on an isotropic rig: the same eigenvalues (1e-8 relative) at two
     speeds, full and reduced, and the same thresholds and margins (rig tolerance)."""
@@ -209,7 +210,7 @@ def test_sampled_support_coefficient_is_checked_like_the_file():
 
 def test_reduced_basis_is_enriched_until_it_converges():
     """The two-spline turboshaft needs more than its file's reduced_modes for 1e-4: the basis
-    doubles until the largest eigenvalue error is within the tolerance, and forward reports its
+    grows until the largest eigenvalue error is within the tolerance, and forward reports its
     size (at the default 1e-5 it solves the full model)."""
     rig = _with_model(load_rig(RIGS / "turboshaft_two_splines.toml"), reduction_tolerance=1e-4)
     model = build_model(rig)
@@ -221,6 +222,18 @@ def test_reduced_basis_is_enriched_until_it_converges():
     out = uqspline.forward(rig, pd.DataFrame({"mu": [0.1]}))
     assert out["model_dof"][0] == check.model_dof < check.full_dof
     assert 0 < out["reduction_error"][0] <= model.reduction_tolerance
+
+
+@pytest.mark.parametrize("rig_file, tolerance", [("dai2023.toml", 1e-5), ("turboshaft_two_splines.toml", 1e-4)])
+def test_reduced_basis_is_the_smallest_that_converges(rig_file, tolerance):
+    """The basis is not merely converged but the smallest candidate that is: one mode fewer
+    misses the tolerance against the full model, the chosen size meets it."""
+    rig = _with_model(load_rig(RIGS / rig_file), reduction_tolerance=tolerance)
+    model = build_model(rig)
+    check = next(iter(prepare_systems(model).values())).check
+    assert check.n_modes > model.reduced_modes  # both rigs need more than their file's start
+    assert reduction_error(model, _prepare_all(model, True, check.n_modes)) <= tolerance
+    assert reduction_error(model, _prepare_all(model, True, check.n_modes - 1)) > tolerance
 
 
 def test_forward_falls_back_to_the_full_model_and_says_so():

@@ -66,14 +66,13 @@ Output columns (SI, speeds in r/min as the names say):
     the coordinates of the model the sample was solved with (complex ones for isotropic
     supports; real ones — x, y and the two tilts per node, twice as many — for anisotropic or
     cross-coupled ones), and the convergence of that reduced model at the rig's own operating
-    point: the largest relative eigenvalue difference from the next richer basis (or from the
-    full model, once that basis would be half its size) over every underdamped mode whirling up
-    to twice the top of the range, and of the first critical speed (0 for the full model). The
-    basis is enriched until that is within the rig's ``[model] reduction_tolerance``; when it
-    cannot be, the full model is solved and ``model_dof`` is the full count
-    (:func:`uqspline.physics.model.prepare_systems`). Within one call, the structures after the
-    first take its basis size once their first critical speed matches the full model's (then
-    ``reduction_error`` is that difference).
+    point: the largest relative eigenvalue difference from a basis of at least twice as many
+    modes (or from the full model, once that basis would be half its size) over every
+    underdamped mode whirling up to twice the top of the range, and of the first critical speed
+    (0 for the full model). The basis is the smallest one within the rig's
+    ``[model] reduction_tolerance``; when none is, the full model is solved and ``model_dof`` is
+    the full count (:func:`uqspline.physics.model.prepare_systems`). Within one call, the
+    structures after the first try its basis size first (their check runs all the same).
 """
 from __future__ import annotations
 
@@ -152,26 +151,22 @@ class ParameterMap:
         return [c for c, ps in self.paths.items() if not all(_is_fast(p) for p in ps)]
 
 
-def _output_columns(model: RigModel) -> list[str]:
+def _output_columns(couplings) -> list[str]:
+    """The output columns, in order, for the couplings (or their names)."""
+    names = [getattr(c, "name", c) for c in couplings]
     cols = ["first_critical_speed_rpm", "threshold_speed_rpm", "censored", "stability_margin",
             "first_forward_log_decrement", "min_log_decrement", "growth_rate_at_operating_1_per_s", "whirl_ratio",
             "friction_torque_ratio"]
-    cols += [f"friction_torque_ratio_{c.name}" for c in model.couplings]
-    cols += [f"{q}_{c.name}" for c in model.couplings for q in ("x0_implied_eccentricity_m", "x0_amplitude_m")]
+    cols += [f"friction_torque_ratio_{n}" for n in names]
+    cols += [f"{q}_{n}" for n in names for q in ("x0_implied_eccentricity_m", "x0_amplitude_m")]
     return cols + ["locked", "sfd_damping_N_s_per_m", "sfd_flooded", "status", "message", "evaluations", "model_dof",
                    "reduction_error"]
 
 
-def _failed_row(model: RigModel | None, message: str, couplings=()) -> dict:
-    row = {"first_critical_speed_rpm": np.nan, "threshold_speed_rpm": np.nan, "censored": False,
-           "stability_margin": np.nan, "first_forward_log_decrement": np.nan, "min_log_decrement": np.nan,
-           "growth_rate_at_operating_1_per_s": np.nan, "whirl_ratio": np.nan,
-           "friction_torque_ratio": np.nan, "locked": False, "sfd_damping_N_s_per_m": np.nan, "sfd_flooded": False,
-           "status": FAILED, "message": message, "evaluations": 0, "model_dof": 0, "reduction_error": np.nan}
-    for c in (model.couplings if model is not None else couplings):
-        name = c.name if hasattr(c, "name") else c
-        for q in ("friction_torque_ratio", "x0_implied_eccentricity_m", "x0_amplitude_m"):
-            row[f"{q}_{name}"] = np.nan
+def _failed_row(couplings, message: str) -> dict:
+    """A failed sample's row: NaN numbers, False flags, no evaluations."""
+    row = dict.fromkeys(_output_columns(couplings), np.nan)
+    row.update(censored=False, locked=False, sfd_flooded=False, status=FAILED, message=message, evaluations=0, model_dof=0)
     return row
 
 
@@ -268,7 +263,7 @@ def _evaluate_group(model: RigModel, frame: pd.DataFrame, pmap: ParameterMap, fa
             ok_ops.append(_operating_point(model, {c: sample[c] for c in fast_cols}, pmap.paths))
             ok_idx.append(i)
         except (ValueError, TypeError) as exc:
-            rows[i] = _failed_row(model, str(exc))
+            rows[i] = _failed_row(model.couplings, str(exc))
     for start in range(0, len(ok_idx), BATCH):
         idx, ops = ok_idx[start:start + BATCH], ok_ops[start:start + BATCH]
         try:
@@ -281,7 +276,7 @@ def _evaluate_group(model: RigModel, frame: pd.DataFrame, pmap: ParameterMap, fa
                     res = _analyze_batch(make_evaluator(model, OperatingPoints.of([op]), reduced, systems), shortcuts=shortcuts)
                     rows[i] = _results_rows(model, res, [op], check)[0]
                 except Exception as exc:  # noqa: BLE001 - recorded, never raised
-                    rows[i] = _failed_row(model, f"{type(exc).__name__}: {exc}")
+                    rows[i] = _failed_row(model.couplings, f"{type(exc).__name__}: {exc}")
     return rows, check
 
 
@@ -296,10 +291,8 @@ def _structural_rig(rig: Rig, values: Mapping[str, Any], pmap: ParameterMap) -> 
     the full validation)."""
     paths = [(p, v) for col, v in values.items() for p in pmap.paths[col]]
     def plain(p, v):
-        parts = p.split(".")
-        return (len(parts) == 3 and parts[0] in _FIELD_CHECKED and isinstance(v, (int, float, np.number))
-                and not isinstance(v, (bool, np.bool_)) and isinstance(rig.data.get(parts[0], {}).get(parts[1]), dict)
-                and isinstance(rig.data[parts[0]][parts[1]].get(parts[2]), (int, float)))
+        return (p.split(".")[0] in _FIELD_CHECKED and isinstance(v, (int, float, np.number))
+                and not isinstance(v, (bool, np.bool_)) and rig.has_number(p))
     if not all(plain(p, v) for p, v in paths):
         return rig.with_overrides(values)
     # an integer stays one (teeth): the rig's integer fields refuse 20.0
@@ -351,18 +344,18 @@ def forward(rig: Rig | str, samples: pd.DataFrame, operating_speed_rpm: float | 
             model = build_model(_structural_rig(rig, values, pmap) if values else rig, tooth_cache)
         except (ValueError, TypeError, KeyError) as exc:
             for p in positions:
-                rows[p] = _failed_row(None, str(exc), couplings=list(rig.data.get("couplings", {})))
+                rows[p] = _failed_row(list(rig.data.get("couplings", {})), str(exc))
             continue
-        columns = columns or _output_columns(model)
+        columns = columns or _output_columns(model.couplings)
         try:
             group_rows, check = _evaluate_group(model, frame.iloc[positions], pmap, fast, reduced, shortcuts, sibling_modes)
             sibling_modes = sibling_modes or check.n_modes or None
         except Exception as exc:  # noqa: BLE001 - the structure itself cannot be analysed: every sample fails
-            group_rows = [_failed_row(model, f"{type(exc).__name__}: {exc}")] * len(positions)
+            group_rows = [_failed_row(model.couplings, f"{type(exc).__name__}: {exc}")] * len(positions)
         for p, row in zip(positions, group_rows):
             rows[p] = row
     if columns is None:
-        columns = _output_columns(build_model(rig))
+        columns = _output_columns(build_model(rig).couplings)
     out = pd.DataFrame(rows, columns=columns, index=samples.index)
     return out.astype({"censored": bool, "locked": bool, "sfd_flooded": bool, "evaluations": int, "status": str,
                        "message": str})

@@ -458,6 +458,15 @@ class Rig:
     def get(self, path: str) -> Any:
         return get_path(self.data, path)
 
+    def has_number(self, path: str) -> bool:
+        """Whether ``path`` (``table.name.field``) is a numeric field of the rig file (what
+        :meth:`with_numbers` can set)."""
+        parts = path.split(".")
+        if len(parts) != 3 or not isinstance(self.data.get(parts[0], {}).get(parts[1]), dict):
+            return False
+        value = self.data[parts[0]][parts[1]].get(parts[2])
+        return isinstance(value, NUM) and not isinstance(value, bool)
+
     def with_numbers(self, values: Mapping[str, int | float]) -> "Rig":
         """A new rig with existing numeric fields replaced, by dotted path ``table.name.field``:
         each value is checked by :func:`check_field` (type, range, plausible magnitude) and only
@@ -466,13 +475,10 @@ class Rig:
         validation is not repeated (the fast path for the structural samples of ``forward``)."""
         data = dict(self.data)
         for path, value in values.items():
-            parts = path.split(".")
-            if len(parts) != 3 or not isinstance(self.data.get(parts[0], {}).get(parts[1]), dict) or \
-                    isinstance(self.data[parts[0]][parts[1]].get(parts[2]), bool) or \
-                    not isinstance(self.data[parts[0]][parts[1]].get(parts[2]), NUM):
+            if not self.has_number(path):
                 raise RigError(f"{path} is not a number of the rig file: set it with with_overrides")
             check_field(self.data, path, value)
-            head, name, leaf = parts
+            head, name, leaf = path.split(".")
             if data[head] is self.data[head]:
                 data[head] = dict(self.data[head])
             if data[head][name] is self.data[head][name]:

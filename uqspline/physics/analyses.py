@@ -202,12 +202,9 @@ def reduction_table(model, speeds_rad_s=None) -> pd.DataFrame:
     lam_r, lam_f = reduced.eigenvalues(speeds)[0], replace(reduced, reduced=False).eigenvalues(speeds)[0]
     rows = []
     for s, lf, lr in zip(speeds, lam_f, lam_r):
-        watched, err = mode_errors(lf, lr, 2 * model.speed_range_rad_s[1])
-        order = np.argsort(np.abs(watched.imag))
-        r = lr[np.isfinite(lr)]
-        fold = lambda z: z.real + 1j * np.abs(z.imag)  # noqa: E731  (as mode_errors matches)
-        for k, j in enumerate(order):
-            near = r[np.argmin(np.abs(fold(r) - fold(watched[j])))] if r.size else np.nan
+        watched, matched, err = mode_errors(lf, lr, 2 * model.speed_range_rad_s[1])
+        for k, j in enumerate(np.argsort(np.abs(watched.imag))):
+            near = matched[j]
             rows.append({"speed_rpm": float(rad_s_to_rpm(s)), "mode": k,
                          "direction": "forward" if watched[j].imag > 0 else "backward",
                          "frequency_rpm": float(rad_s_to_rpm(abs(watched[j].imag))),

@@ -21,7 +21,7 @@ from uqspline.physics.spline import ModelForm, SplineCoupling
 from uqspline.physics.supports import SupportCoefficients
 from uqspline.rig import Rig, RigError
 
-__all__ = ["RPM", "OperatingPoint", "RigModel", "SFDModel", "build_model", "rad_s_to_rpm", "rpm_to_rad_s"]
+__all__ = ["RPM", "OperatingPoint", "OperatingPoints", "RigModel", "SFDModel", "build_model", "rad_s_to_rpm", "rpm_to_rad_s"]
 
 RPM = 2 * np.pi / 60  # rad/s per r/min
 
@@ -141,6 +141,39 @@ class OperatingPoint:
                 raise ValueError(f"clearance_m of coupling {i} must be >= 0, got {c!r}")
         if not (self.sfd_damping_N_s_per_m >= 0) or not math.isfinite(self.sfd_damping_N_s_per_m):
             raise ValueError(f"sfd_damping_N_s_per_m must be >= 0, got {self.sfd_damping_N_s_per_m!r}")
+
+
+@dataclass(frozen=True)
+class OperatingPoints:
+    """A batch of S operating points as arrays: mu (S,), torque_Nm (S,), clearances_m (S, nc),
+    sfd_damping_N_s_per_m (S,), cross_coupling_N_per_m (S, nq)."""
+
+    mu: np.ndarray
+    torque_Nm: np.ndarray
+    clearances_m: np.ndarray
+    sfd_damping_N_s_per_m: np.ndarray
+    cross_coupling_N_per_m: np.ndarray
+
+    @classmethod
+    def of(cls, points) -> "OperatingPoints":
+        points = list(points)
+        nq = len(points[0].cross_coupling_N_per_m) if points else 0
+        nc = len(points[0].clearances_m) if points else 0
+        return cls(
+            np.array([p.mu for p in points], dtype=float),
+            np.array([p.torque_Nm for p in points], dtype=float),
+            np.array([p.clearances_m for p in points], dtype=float).reshape(len(points), nc),
+            np.array([p.sfd_damping_N_s_per_m for p in points], dtype=float),
+            np.array([p.cross_coupling_N_per_m for p in points], dtype=float).reshape(len(points), nq),
+        )
+
+    def __len__(self) -> int:
+        return self.mu.shape[0]
+
+    def take(self, rows) -> "OperatingPoints":
+        rows = np.asarray(rows)
+        return OperatingPoints(self.mu[rows], self.torque_Nm[rows], self.clearances_m[rows],
+                               self.sfd_damping_N_s_per_m[rows], self.cross_coupling_N_per_m[rows])
 
 
 def _disk_from_table(name: str, table: Mapping, node: int, materials: Mapping) -> Disk:

@@ -14,8 +14,9 @@ from dataclasses import dataclass, field, replace
 from typing import Mapping
 
 import numpy as np
+import scipy.linalg
 
-from uqspline.physics.assembly import (RPM, OperatingPoint, RigModel, SFDModel, build_model, rad_s_to_rpm,
+from uqspline.physics.assembly import (RPM, OperatingPoint, OperatingPoints, RigModel, SFDModel, build_model, rad_s_to_rpm,
                                        rpm_to_rad_s)
 from uqspline.physics.reduction import ReductionCheck, mode_errors, ritz_basis
 from uqspline.physics.rotor import RotorMatrices, assemble, lateral_dof, plane_basis, realified, realify
@@ -78,7 +79,8 @@ def prepare(model: RigModel, rigid: tuple[bool, ...] | None = None, reduced: boo
     """Assemble the rotor for one coupling state and build its reduced-order model (``n_modes``
     modes in the Ritz basis, default the rig's ``reduced_modes``), in real coordinates when the
     rig's supports need them (``model.real_coordinates``). ``assembled`` (a dict the caller
-    holds) keeps the assembled matrices per coupling state for bases of other sizes."""
+    holds) keeps the assembled matrices and their undamped modes per coupling state for bases of
+    other sizes."""
     rigid = tuple(rigid) if rigid is not None else (False,) * len(model.couplings)
     rotor_with_sfd = model.rotor
     if model.sfd is not None:
@@ -105,7 +107,14 @@ def prepare(model: RigModel, rigid: tuple[bool, ...] | None = None, reduced: boo
     full = replace(full0, cross_coupling=np.zeros_like(full0.mass))
     red = damper_red = None
     cross_red: tuple[np.ndarray, ...] = ()
-    B = ritz_basis(full, rotor_with_sfd, model.reduced_modes if n_modes is None else n_modes) if reduced else None
+    B = None
+    if reduced:
+        modes = assembled.get((rigid, "modes")) if assembled is not None else None
+        if modes is None:
+            modes = scipy.linalg.eigh(full.stiffness, full.mass)
+            if assembled is not None:
+                assembled[(rigid, "modes")] = modes
+        B = ritz_basis(full, rotor_with_sfd, model.reduced_modes if n_modes is None else n_modes, modes)
     if model.real_coordinates:
         full = realify(full, model.rotor)
         damper_full = realified(damper_full)
@@ -124,40 +133,7 @@ def prepare(model: RigModel, rigid: tuple[bool, ...] | None = None, reduced: boo
     )
 
 
-# --- batched operating points and evaluation -----------------------------------------------
-
-@dataclass(frozen=True)
-class OperatingPoints:
-    """A batch of S operating points as arrays: mu (S,), torque_Nm (S,), clearances_m (S, nc),
-    sfd_damping_N_s_per_m (S,), cross_coupling_N_per_m (S, nq)."""
-
-    mu: np.ndarray
-    torque_Nm: np.ndarray
-    clearances_m: np.ndarray
-    sfd_damping_N_s_per_m: np.ndarray
-    cross_coupling_N_per_m: np.ndarray
-
-    @classmethod
-    def of(cls, points) -> "OperatingPoints":
-        points = list(points)
-        nq = len(points[0].cross_coupling_N_per_m) if points else 0
-        nc = len(points[0].clearances_m) if points else 0
-        return cls(
-            np.array([p.mu for p in points], dtype=float),
-            np.array([p.torque_Nm for p in points], dtype=float),
-            np.array([p.clearances_m for p in points], dtype=float).reshape(len(points), nc),
-            np.array([p.sfd_damping_N_s_per_m for p in points], dtype=float),
-            np.array([p.cross_coupling_N_per_m for p in points], dtype=float).reshape(len(points), nq),
-        )
-
-    def __len__(self) -> int:
-        return self.mu.shape[0]
-
-    def take(self, rows) -> "OperatingPoints":
-        rows = np.asarray(rows)
-        return OperatingPoints(self.mu[rows], self.torque_Nm[rows], self.clearances_m[rows],
-                               self.sfd_damping_N_s_per_m[rows], self.cross_coupling_N_per_m[rows])
-
+# --- batched evaluation ------------------------------------------------------------------------
 
 @dataclass(frozen=True)
 class StabilityEvaluator:
@@ -333,26 +309,52 @@ def check_speeds_rad_s(model: RigModel, critical_speed_rad_s: float) -> np.ndarr
     return np.unique(speeds)
 
 
-def reduction_error(model: RigModel, systems: Mapping[tuple[bool, ...], PreparedSystem],
-                    reference: Mapping[tuple[bool, ...], PreparedSystem] | None = None) -> float:
-    """Largest relative difference of the reduced model ``systems`` from ``reference`` (a richer
-    reduced model; None: the full model) at the rig's own operating point: over every watched
-    mode of the reference (:func:`uqspline.physics.reduction.mode_errors`, whirling up to twice
-    the top of the range) at :func:`check_speeds_rad_s`, and of the first critical speed."""
-    reduced = make_evaluator(model, None, True, systems)
-    other = replace(reduced, reduced=False) if reference is None else make_evaluator(model, None, True, reference)
-    wn = reduced.first_critical_speed_rad_s
+@dataclass(frozen=True)
+class _Reference:
+    """The eigenvalues a candidate basis is compared with: a richer reduced model (or the full
+    one) at the check speeds, and its first critical speed."""
+
+    speeds_rad_s: np.ndarray
+    eigenvalues: np.ndarray  # (speeds, 2n)
+    first_critical_speed_rad_s: float
+
+
+def _reference(model: RigModel, systems: Mapping[tuple[bool, ...], PreparedSystem],
+               reference: Mapping[tuple[bool, ...], PreparedSystem] | None) -> _Reference:
+    """The richer model ``reference`` (None: the full model of ``systems``) at
+    :func:`check_speeds_rad_s` of its own first critical speed, at the rig's operating point."""
+    if reference is None:
+        other = replace(make_evaluator(model, None, True, systems), reduced=False)
+        wn = first_critical_speed(other.elastic.full, upper_rad_s=max(model.speed_range_rad_s[1] * 3, 1.0))
+    else:
+        other = make_evaluator(model, None, True, reference)
+        wn = other.first_critical_speed_rad_s
     speeds = check_speeds_rad_s(model, wn)
-    lam_r, lam_f = reduced.eigenvalues(speeds)[0], other.eigenvalues(speeds)[0]
+    return _Reference(speeds, other.eigenvalues(speeds)[0], wn)
+
+
+def _error_against(model: RigModel, systems: Mapping[tuple[bool, ...], PreparedSystem], ref: _Reference) -> float:
+    reduced = make_evaluator(model, None, True, systems)
+    lam_r = reduced.eigenvalues(ref.speeds_rad_s)[0]
     worst = max((float(np.max(e, initial=0.0)) for e in
-                 (mode_errors(lf, lr, 2 * model.speed_range_rad_s[1])[1] for lf, lr in zip(lam_f, lam_r))), default=0.0)
-    upper = max(model.speed_range_rad_s[1] * 3, 1.0)
-    wn_ref = first_critical_speed(other.elastic.full, upper_rad_s=upper) if reference is None else other.first_critical_speed_rad_s
+                 (mode_errors(lf, lr, 2 * model.speed_range_rad_s[1])[2] for lf, lr in zip(ref.eigenvalues, lam_r))),
+                default=0.0)
+    wn, wn_ref = reduced.first_critical_speed_rad_s, ref.first_critical_speed_rad_s
     if np.isfinite(wn) != np.isfinite(wn_ref):
         return float("inf")
     if np.isfinite(wn) and wn_ref > 0:
         worst = max(worst, abs(wn - wn_ref) / wn_ref)
     return worst
+
+
+def reduction_error(model: RigModel, systems: Mapping[tuple[bool, ...], PreparedSystem],
+                    reference: Mapping[tuple[bool, ...], PreparedSystem] | None = None) -> float:
+    """Largest relative difference of the reduced model ``systems`` from ``reference`` (a richer
+    reduced model; None: the full model) at the rig's own operating point: over every watched
+    mode of the reference (:func:`uqspline.physics.reduction.mode_errors`, whirling up to twice
+    the top of the range) at :func:`check_speeds_rad_s` of the reference's first critical speed,
+    and of the first critical speed."""
+    return _error_against(model, systems, _reference(model, systems, reference))
 
 
 def _modes_in_range(model: RigModel, systems: Mapping[tuple[bool, ...], PreparedSystem]) -> int:
@@ -371,15 +373,16 @@ def prepare_systems(model: RigModel, reduced: bool = True,
     """The prepared systems a model form needs: the elastic one, plus one per combination of
     rigid couplings when ``locked_coupling = "rigid"``.
 
-    With ``reduced``, the Ritz basis holds at least the rig's ``reduced_modes`` and every
-    undamped mode up to twice the top of the range, and is doubled until it agrees with the
-    next richer basis to the rig's ``reduction_tolerance`` (:func:`reduction_error`: the basis is
-    enriched until every mode an analysis watches has converged); once the richer basis would
-    reach half the full model's size, the comparison is with the full model, and the full model
-    is used when even that fails. ``sibling_modes``: the basis size that converged for another
-    structure of the same call (``forward``'s first structural group), where the doubling starts
-    (the check itself always runs). Every system records what was checked
-    (:class:`ReductionCheck`)."""
+    With ``reduced``, the Ritz basis holds at least the rig's ``reduced_modes`` (m) and every
+    undamped mode up to twice the top of the range, and is the smallest basis of m … 2m modes
+    that agrees with a basis of 4m modes to the rig's ``reduction_tolerance``
+    (:func:`reduction_error`: every mode an analysis watches has converged); if none does, the
+    candidates 2m + 1 … 4m are compared with a basis of 8m modes, and so on. Once the reference
+    basis would reach half the full model's size, the comparison is with the full model, and
+    the full model is used when even that fails. ``sibling_modes``: the basis size that
+    converged for another structure of the same call (``forward``'s first structural group),
+    tried first, alone, against a basis of twice its size (the check itself always runs). Every
+    system records what was checked (:class:`ReductionCheck`)."""
     n_full = model.rotor.n_dof
     tol = model.reduction_tolerance
     dof = lambda systems: systems[(False,) * len(model.couplings)].basis(reduced).constant.shape[0] // 2  # noqa: E731
@@ -388,25 +391,30 @@ def prepare_systems(model: RigModel, reduced: bool = True,
         systems = _prepare_all(model, False, None)
         check = ReductionCheck(0, dof(systems), full_dof, 0.0, tol)
         return {k: replace(v, check=check) for k, v in systems.items()}
-    modes = max(model.reduced_modes, sibling_modes or 0)
     assembled: dict = {}
-    systems = _prepare_all(model, True, modes, assembled)
-    needed = _modes_in_range(model, systems)
-    if needed > modes:
-        modes = needed
-        systems = _prepare_all(model, True, modes, assembled)
+    lo = max(model.reduced_modes, sibling_modes or 0)
+    probe = _prepare_all(model, True, lo, assembled)
+    needed = _modes_in_range(model, probe)
+    if needed > lo:
+        lo, probe = needed, _prepare_all(model, True, needed, assembled)
+    # Candidates lo..hi against one reference of 2·hi modes: a sibling's size is tried alone first.
+    hi = lo if sibling_modes else 2 * lo
+    systems = probe
     while True:
-        richer = 2 * modes
-        reference = None if 2 * richer >= n_full else _prepare_all(model, True, richer, assembled)
-        error = reduction_error(model, systems, reference)
-        if error <= tol:
-            check = ReductionCheck(modes, dof(systems), full_dof, error, tol, reference is None)
-            break
-        if reference is None:
+        vs_full = 4 * hi >= n_full
+        reference = None if vs_full else _prepare_all(model, True, 2 * hi, assembled)
+        ref = _reference(model, systems if reference is None else reference, reference)
+        for modes in range(lo, hi + 1):
+            systems = probe if modes == lo and probe is not None else _prepare_all(model, True, modes, assembled)
+            error = _error_against(model, systems, ref)
+            if error <= tol:
+                check = ReductionCheck(modes, dof(systems), full_dof, error, tol, vs_full)
+                return {k: replace(v, check=check) for k, v in systems.items()}
+        if vs_full:
             systems = _prepare_all(model, False, None, assembled)
             check = ReductionCheck(0, dof(systems), full_dof, error, tol, True)
             break
-        modes, systems = richer, reference
+        lo, hi, probe = hi + 1, 2 * hi, None
     return {k: replace(v, check=check) for k, v in systems.items()}
 
 

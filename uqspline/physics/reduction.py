@@ -18,11 +18,15 @@ from scipy.linalg import eigh
 from uqspline.physics.rotor import RotorMatrices, Rotor, lateral_dof
 
 
-def ritz_basis(matrices: RotorMatrices, rotor: Rotor, n_modes: int) -> np.ndarray:
-    """Columns spanning the reduced space, in the coordinates of ``matrices``."""
+def ritz_basis(matrices: RotorMatrices, rotor: Rotor, n_modes: int,
+               modes: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+    """Columns spanning the reduced space, in the coordinates of ``matrices``: the ``n_modes``
+    lowest undamped modes and the static deflections under a unit load at every coupling, damper,
+    cross-coupling and support. ``modes``: the undamped eigenpairs (ω², Φ) of ``matrices`` when
+    the caller has them (bases of several sizes of one structure)."""
     n = matrices.n
     n_modes = min(n_modes, n)
-    w2, phi = eigh(matrices.stiffness, matrices.mass)
+    w2, phi = eigh(matrices.stiffness, matrices.mass) if modes is None else modes
     vectors = [phi[:, :n_modes]]
     loads = []
     loads.extend(matrices.coupling_lateral)
@@ -60,21 +64,24 @@ def reduce(matrices: RotorMatrices, rotor: Rotor, n_modes: int = 12) -> RotorMat
     return matrices.project(ritz_basis(matrices, rotor, n_modes))
 
 
-def mode_errors(full: np.ndarray, reduced: np.ndarray, max_frequency_rad_s: float) -> tuple[np.ndarray, np.ndarray]:
+def mode_errors(full: np.ndarray, reduced: np.ndarray,
+                max_frequency_rad_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The modes of the full model an analysis watches — underdamped (|Re λ| < |Im λ|), whirling
-    at most ``max_frequency_rad_s`` — and, for each, the relative distance |λ_r − λ| / |λ| to the
-    nearest eigenvalue of the reduced model. ``full`` and ``reduced`` are one row of eigenvalues
-    each (NaN ignored); returns (the watched full eigenvalues, their errors). Distances are taken
-    between Re λ + i|Im λ|: a nearly straight orbit's whirl direction (its sign) is not a
-    property of the basis."""
+    at most ``max_frequency_rad_s`` — and, for each, the nearest eigenvalue λ_r of the reduced
+    model and the relative distance |λ_r − λ| / |λ|. ``full`` and ``reduced`` are one row of
+    eigenvalues each (NaN ignored); returns (the watched full eigenvalues, their reduced
+    matches — NaN when the reduced model has none —, the errors). Distances are taken between
+    Re λ + i|Im λ|: a nearly straight orbit's whirl direction (its sign) is not a property of
+    the basis."""
     f = full[np.isfinite(full)]
     r = reduced[np.isfinite(reduced)]
     watched = f[(np.abs(f.imag) <= max_frequency_rad_s) & (np.abs(f.real) < np.abs(f.imag))]
     if r.size == 0:
-        return watched, np.full(watched.size, np.inf)
+        return watched, np.full(watched.size, np.nan + 0j), np.full(watched.size, np.inf)
     fold = lambda z: z.real + 1j * np.abs(z.imag)  # noqa: E731
-    err = np.min(np.abs(fold(watched)[:, None] - fold(r)[None, :]), axis=1) / np.abs(watched)
-    return watched, err
+    dist = np.abs(fold(watched)[:, None] - fold(r)[None, :])
+    nearest = np.argmin(dist, axis=1) if watched.size else np.zeros(0, dtype=int)
+    return watched, r[nearest], dist[np.arange(watched.size), nearest] / np.abs(watched)
 
 
 @dataclass(frozen=True)
@@ -83,7 +90,7 @@ class ReductionCheck:
     solved (0: the full model, asked for or fallen back to), the coordinates solved and those of
     the full model, the largest relative eigenvalue difference found against the reference (of
     the last reduced basis tried, when it fell back), the tolerance, and whether the reference
-    was the full model (else the next richer basis)."""
+    was the full model (else a reduced basis of at least twice as many modes)."""
 
     n_modes: int
     model_dof: int

@@ -322,7 +322,8 @@ def find_thresholds(
     return ThresholdSearch(speed, grid, g, evals)
 
 
-SCAN_CHUNK = 6  # grid points per sample and batched call of the lazy scan
+SCAN_CHUNK = 6  # grid points per sample in the first batched call of the lazy scan
+SCAN_NEXT = 2  # and in each later call (the first chunk usually reaches the first positive point)
 _GOLDEN = (np.sqrt(5.0) - 1.0) / 2.0
 
 
@@ -348,10 +349,11 @@ def _secant_bracket(growth_rows, rows, a, b, ga, gb, xtol, evals, max_iter=60):
     return b
 
 
-def _lazy_scan(growth_rows, grid, start, chunk=SCAN_CHUNK):
+def _lazy_scan(growth_rows, grid, start, chunk=SCAN_CHUNK, later=SCAN_NEXT):
     """Growth at the grid from index ``start[i]`` on, in chunks batched over the samples still
-    scanning, until each sample's first positive point. Returns the growth (S, G) (NaN where not
-    evaluated), the index of the first positive point (G if none) and evaluations (S,)."""
+    scanning (``chunk`` points per sample first, ``later`` points afterwards), until each
+    sample's first positive point. Returns the growth (S, G) (NaN where not evaluated), the
+    index of the first positive point (G if none) and evaluations (S,)."""
     S, G = start.size, grid.size
     g = np.full((S, G), np.nan)
     first = np.full(S, G)
@@ -370,6 +372,7 @@ def _lazy_scan(growth_rows, grid, start, chunk=SCAN_CHUNK):
         first[rows[has]] = idx[has, np.argmax(hit[has], axis=1)]
         pos[rows] += k
         active[rows] = ~has & (pos[rows] < G)
+        chunk = later
     return g, first, evals
 
 
@@ -408,7 +411,7 @@ def _lazy_thresholds(growth_rows, grid, n_rows, xtol, refine_local_maxima, first
     """:func:`find_thresholds` solving only what it must (see there)."""
     G = grid.size
     start = np.where(first_needed >= G, G, np.maximum(first_needed - 2, 0))
-    g, first, evals = _lazy_scan(growth_rows, grid, start, SCAN_CHUNK if lazy_scan else G)
+    g, first, evals = _lazy_scan(growth_rows, grid, start, *((SCAN_CHUNK, SCAN_NEXT) if lazy_scan else (G, G)))
     speed = np.full(n_rows, np.nan)
     lo_b, hi_b, g_lo, g_hi = (np.full(n_rows, np.nan) for _ in range(4))
     at_start = (first < G) & (first == start)
