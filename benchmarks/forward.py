@@ -53,6 +53,18 @@ def random_samples(n: int, seed: int) -> pd.DataFrame:
     })
 
 
+def structural_samples(rig, n: int) -> pd.DataFrame:
+    """Random operating points with a new b1 stiffness (±20 %) and output-end face width
+    (70–100 %) in every row."""
+    rng = np.random.default_rng(4)
+    b1 = rig.data["bearings"]["b1"]["stiffness_N_per_m"]
+    fw = rig.data["couplings"]["output_end"]["face_width_m"]
+    return random_samples(n, seed=3).assign(**{
+        "bearings.b1.stiffness_N_per_m": rng.uniform(0.8, 1.2, n) * b1,
+        "couplings.output_end.face_width_m": rng.uniform(0.7, 1.0, n) * fw,
+    })
+
+
 def study_samples(n: int, seed: int) -> pd.DataFrame:
     """Uniform samples of the sensitivity study's inputs (its ranges)."""
     inputs = tomllib.loads(STUDY.read_text())["inputs"]
@@ -120,13 +132,7 @@ def accuracy(uqspline, ThresholdShortcuts, rig, n: int) -> None:
 
 
 def structural(uqspline, ThresholdShortcuts, rig, n: int) -> None:
-    rng = np.random.default_rng(4)
-    b1 = rig.data["bearings"]["b1"]["stiffness_N_per_m"]
-    fw = rig.data["couplings"]["output_end"]["face_width_m"]
-    samples = random_samples(n, seed=3).assign(**{
-        "bearings.b1.stiffness_N_per_m": rng.uniform(0.8, 1.2, n) * b1,
-        "couplings.output_end.face_width_m": rng.uniform(0.7, 1.0, n) * fw,
-    })
+    samples = structural_samples(rig, n)
     calls = {"all shortcuts": functools.partial(uqspline.forward, rig),
              "exhaustive": functools.partial(uqspline.forward, rig, shortcuts=ThresholdShortcuts(exhaustive=True))}
     t, outs = interleaved(calls, samples, 2)

@@ -21,22 +21,16 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 CHILD = r"""
-import json, os, time
-import numpy as np, pandas as pd
+import json, os, sys, time
+sys.path.append(os.environ["UQSPLINE_BENCH_DIR"])  # this tree's benchmarks/forward.py: the samples
 import uqspline
 from uqspline.rig import load_rig
+from forward import random_samples, structural_samples
 rig = load_rig(os.environ["UQSPLINE_BENCH_RIG"])
-def samples(n, seed):
-    rng = np.random.default_rng(seed)
-    return pd.DataFrame({"mu": rng.uniform(0.02, 0.7, n), "torque_Nm": rng.uniform(0.3, 3.0, n),
-                         "clearance_m": rng.uniform(2e-5, 1.2e-4, n), "sfd_damping_N_s_per_m": rng.uniform(0.0, 15.0, n)})
-op = samples(300, 1)
+op = random_samples(300, 1)
 uqspline.forward(rig, op.iloc[:3])
 t = time.process_time(); out = uqspline.forward(rig, op); t_op = (time.process_time() - t) / len(op)
-rng = np.random.default_rng(4)
-b1 = rig.data["bearings"]["b1"]["stiffness_N_per_m"]; fw = rig.data["couplings"]["output_end"]["face_width_m"]
-st = samples(40, 3).assign(**{"bearings.b1.stiffness_N_per_m": rng.uniform(0.8, 1.2, 40) * b1,
-                              "couplings.output_end.face_width_m": rng.uniform(0.7, 1.0, 40) * fw})
+st = structural_samples(rig, 40)
 t = time.process_time(); uqspline.forward(rig, st); t_st = (time.process_time() - t) / len(st)
 print(json.dumps({"op_ms": t_op * 1e3, "problems": float(out["evaluations"].mean()), "struct_ms": t_st * 1e3,
                   "model_dof": int(out["model_dof"].iloc[0]), "load": os.getloadavg()[0]}))
@@ -45,7 +39,7 @@ print(json.dumps({"op_ms": t_op * 1e3, "problems": float(out["evaluations"].mean
 
 def run(source: Path) -> dict:
     env = {**os.environ, "PYTHONPATH": str(source), "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
-           "UQSPLINE_BENCH_RIG": str(ROOT / "data" / "rigs" / "dai2023.toml")}
+           "UQSPLINE_BENCH_RIG": str(ROOT / "data" / "rigs" / "dai2023.toml"), "UQSPLINE_BENCH_DIR": str(ROOT / "benchmarks")}
     out = subprocess.run([sys.executable, "-c", CHILD], env=env, cwd=tempfile.gettempdir(),
                          capture_output=True, text=True, check=True)
     return json.loads(out.stdout.strip().splitlines()[-1])
