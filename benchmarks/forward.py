@@ -35,7 +35,7 @@ import pandas as pd
 ROOT = Path(__file__).resolve().parents[1]
 RIG = ROOT / "data" / "rigs" / "dai2023.toml"
 STUDY = ROOT / "studies" / "sensitivity.toml"
-SHORTCUTS = ("no_circulation", "supercritical", "lazy_scan", "batched_refinement")
+SHORTCUTS = ("no_circulation", "supercritical", "lazy_scan", "batched_refinement", "tracked_refinement")
 
 
 def load_average() -> str:

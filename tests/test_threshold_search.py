@@ -59,6 +59,8 @@ def assert_same_as_exhaustive(rig, samples, **kw):
     assert np.all(diff[found] <= tol), diff[found].max()
     censored = (slow["censored"] & (slow["status"] != "failed")).to_numpy()
     assert np.all(diff[censored] == 0)
+    # The whirl at thresholds within the tolerance of each other (read where each search solved it).
+    assert np.allclose(fast["whirl_ratio"][found], slow["whirl_ratio"][found], rtol=1e-4)
     # (No bound on the count here: the batched golden-section refinement may take a few more
     # steps than per-sample Brent where a local maximum stays negative; it wins by batching.)
     return fast, slow

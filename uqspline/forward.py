@@ -43,8 +43,9 @@ Output columns (SI, speeds in r/min as the names say):
 ``growth_rate_at_operating_1_per_s``
     the largest real part at the operating speed.
 ``whirl_ratio``
-    ωr/Ω of the unstable mode at the threshold; for a censored sample, of the first forward mode
-    at the upper end of the range.
+    ωr/Ω of the unstable mode at the threshold (the critical eigenvalue where the search found
+    the growth positive, within the tolerance above the crossing); for a censored sample, of the
+    first forward mode at the upper end of the range.
 ``friction_torque_ratio`` (largest over the couplings) and ``friction_torque_ratio_<coupling>``
     γ = μT / slip threshold (§3.3), at the threshold speed (or at the critical speed).
 ``locked``
@@ -61,7 +62,8 @@ Output columns (SI, speeds in r/min as the names say):
     ``ok`` (threshold found), ``stable_in_range``, ``locked`` (stable because every coupling
     sticks over the whole range), ``failed`` (``message`` says why; its numbers are NaN).
 ``evaluations``
-    eigenvalue problems solved for the sample.
+    full eigenvalue problems solved for the sample (the tracked refinement's linear solves,
+    ``docs/evaluation.md``, are not counted).
 ``model_dof``, ``reduction_error``
     the coordinates of the model the sample was solved with (complex ones for isotropic
     supports; real ones — x, y and the two tilts per node, twice as many — for anisotropic or

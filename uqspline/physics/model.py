@@ -22,9 +22,9 @@ from uqspline.physics.reduction import ReductionCheck, mode_errors, ritz_basis
 from uqspline.physics.rotor import RotorMatrices, assemble, lateral_dof, plane_basis, realified, realify
 from uqspline.physics.state_space import StateBasis
 from uqspline.physics.spline import friction_coefficients, x0_implied_state
-from uqspline.physics.stability import (NEUTRAL_TOLERANCE, find_thresholds, first_critical_speed, first_forward_log_decrement,
+from uqspline.physics.stability import (NEUTRAL_TOLERANCE, first_critical_speed, first_forward_log_decrement,
                                         log_decrement, stability_margin)
-from uqspline.physics.stability_bounds import first_needed_points
+from uqspline.physics.threshold_search import ThresholdShortcuts, search as search_thresholds
 from uqspline.util.blas import single_blas_thread
 
 __all__ = ["NEUTRAL_TOLERANCE", "OperatingPoint", "OperatingPoints", "PreparedSystem", "RPM", "RigModel", "SFDModel",
@@ -252,8 +252,38 @@ class StabilityEvaluator:
         The offset keeps a neutrally stable mode (an undamped rotor without friction has
         Re λ = 0 exactly, ±1e-12 after rounding) from counting as unstable.
         """
+        return self.critical(speeds, rows)[0]
+
+    def critical(self, speeds, rows=None):
+        """(:meth:`growth`, the eigenvalue that has it, the largest growth among the other
+        eigenvalues, the distance from it to the nearest other eigenvalue), each (S, G); in real
+        coordinates the eigenvalues are unsigned (Im λ ≥ 0)."""
         lam = self.eigenvalues(speeds, rows, signed=False)
-        return np.nanmax(np.where(np.isfinite(lam), lam.real - NEUTRAL_TOLERANCE * np.abs(lam), -np.inf), axis=-1)
+        g = np.where(np.isfinite(lam), lam.real - NEUTRAL_TOLERANCE * np.abs(lam), -np.inf)
+        k = np.argmax(g, axis=-1)[..., None]
+        top, crit = np.take_along_axis(g, k, axis=-1)[..., 0], np.take_along_axis(lam, k, axis=-1)[..., 0]
+        np.put_along_axis(g, k, -np.inf, axis=-1)
+        dist = np.where(np.isfinite(lam), np.abs(lam - crit[..., None]), np.inf)
+        np.put_along_axis(dist, k, np.inf, axis=-1)
+        return top, crit, g.max(axis=-1, initial=-np.inf), dist.min(axis=-1, initial=np.inf)
+
+    @property
+    def trackable(self) -> bool:
+        """One complex state matrix per (sample, speed), with friction coefficients referred to
+        the first critical speed: the tracked refinement applies
+        (:mod:`uqspline.physics.threshold_search`)."""
+        form = self.model.form
+        return (not self.model.real_coordinates and not self.elastic.full.has_hysteretic
+                and form.omega_reference != "whirl" and form.locked_coupling != "rigid")
+
+    def tracking_matrices(self, speeds, rows) -> np.ndarray:
+        """State matrices (R, 2n, 2n) of the samples ``rows`` at one speed (R,) each (when
+        :attr:`trackable`)."""
+        speeds = np.asarray(speeds, dtype=float)
+        cl, ca, _, _ = self.coefficients(speeds[:, None], self.first_critical_speed_rad_s, rows)
+        ops = self.ops.take(rows)
+        return self.elastic.basis(self.reduced).state_matrices(speeds, cl[:, 0], ca[:, 0], ops.sfd_damping_N_s_per_m,
+                                                               ops.cross_coupling_N_per_m)
 
     def scan_grid(self) -> np.ndarray:
         """Scan grid: uniform at the rig's scan step, plus points close to wn on both sides where
@@ -470,48 +500,12 @@ def _x0_implied(evaluator: StabilityEvaluator, speeds: np.ndarray):
     return (np.stack(ecc, axis=1) if ecc else np.zeros((S, 0))), (np.stack(amp, axis=1) if amp else np.zeros((S, 0)))
 
 
-@dataclass(frozen=True)
-class ThresholdShortcuts:
-    """Which shortcuts the threshold search of :func:`analyze_batch` takes (``docs/evaluation.md``,
-    "What the threshold search skips"); each is applied only where its conditions hold.
-
-    exhaustive : the plain search (every grid point, every local maximum; the others are then off).
-    no_circulation : skip a sample with no circulatory force at any grid point (energy argument).
-    supercritical : skip the grid below the first forward critical speed Ω_c when rotating
-        damping is the only destabilising force.
-    lazy_scan : scan in chunks and stop at a sample's first positive point.
-    batched_refinement : refine local maxima by a golden-section search batched over samples.
-    """
-
-    exhaustive: bool = False
-    no_circulation: bool = True
-    supercritical: bool = True
-    lazy_scan: bool = True
-    batched_refinement: bool = True
-
-
-def _search(evaluator: StabilityEvaluator, grid: np.ndarray, shortcuts: ThresholdShortcuts):
-    S = len(evaluator.ops)
-    xtol = evaluator.model.threshold_tolerance_rad_s
-    growth = lambda sp, rows: evaluator.growth(sp, rows)  # noqa: E731
-    if shortcuts.exhaustive:
-        return find_thresholds(growth, grid, S, xtol_rad_s=xtol)
-    first = np.zeros(S, dtype=int)
-    if shortcuts.supercritical or shortcuts.no_circulation:
-        above_critical, no_circulation = first_needed_points(evaluator, grid)
-        if shortcuts.supercritical:
-            first = above_critical
-        if shortcuts.no_circulation:
-            first = np.where(no_circulation, grid.size, first)
-    return find_thresholds(growth, grid, S, xtol_rad_s=xtol, exhaustive=False, first_needed=first,
-                           lazy_scan=shortcuts.lazy_scan, batched_refinement=shortcuts.batched_refinement)
-
-
 @single_blas_thread
 def analyze_batch(evaluator: StabilityEvaluator, grid: np.ndarray | None = None,
                   shortcuts: ThresholdShortcuts | None = None) -> list[StabilityResult]:
     """First critical speed, threshold speed of instability, γ, locked state and stability margin
-    of every sample of the evaluator (one batched search, :func:`find_thresholds`).
+    of every sample of the evaluator (one batched search,
+    :func:`uqspline.physics.threshold_search.search`).
 
     The stability margin is the smallest log decrement over every mode at the maximum operating
     speed (:func:`stability_margin`, modes whirling up to twice the top of the analysed speed
@@ -529,19 +523,23 @@ def analyze_batch(evaluator: StabilityEvaluator, grid: np.ndarray | None = None,
     wn = evaluator.first_critical_speed_rad_s
     lo, hi = model.speed_range_rad_s
     grid = np.unique(evaluator.scan_grid() if grid is None else np.asarray(grid, dtype=float))
-    search = _search(evaluator, grid, ThresholdShortcuts() if shortcuts is None else shortcuts)
+    search, critical = search_thresholds(evaluator, grid, ThresholdShortcuts() if shortcuts is None else shortcuts)
     th = search.speed_rad_s
     found = np.isfinite(th)
-    # Eigenvalues at the operating speed, just above the threshold, and at the top of the range.
+    # The whirl at the threshold: the critical eigenvalue the search solved there (whirl-signed
+    # only in complex coordinates); otherwise a probe just above the threshold.
+    at_threshold = critical.at(np.arange(S), th)[0].imag if not model.real_coordinates else np.full(S, np.nan)
+    known = found & np.isfinite(at_threshold)
+    # Eigenvalues at the operating speed, (where not known) just above the threshold, and at the top of the range.
     probe = np.where(found, np.minimum(th + model.threshold_tolerance_rad_s, hi), hi)
     operating = np.full(S, model.max_operating_speed_rad_s)
     lam_op = evaluator.eigenvalues(operating[:, None])[:, 0]
     # A censored sample's probe is the top of the range, usually the operating speed: solved once.
-    other = np.flatnonzero(probe != operating)
+    other = np.flatnonzero(~known & (probe != operating))
     lam_probe = lam_op.copy()
     if other.size:
         lam_probe[other] = evaluator.eigenvalues(probe[other, None], other)[:, 0]
-    probes = 1 + (probe != operating)
+    probes = 1 + (~known & (probe != operating))
     margin = stability_margin(lam_op, 2 * hi)
     first_forward = first_forward_log_decrement(lam_op)
     min_logdec = np.nanmin(np.where(np.isfinite(lam_op), log_decrement(lam_op), np.inf), axis=1)
@@ -552,7 +550,7 @@ def analyze_batch(evaluator: StabilityEvaluator, grid: np.ndarray | None = None,
     # (possibly undamped, high-frequency) mode has the largest real part there.
     ok = np.isfinite(lam_probe) & (lam_probe.imag > 0) & (np.abs(lam_probe.real) < lam_probe.imag)
     first_fwd = np.min(np.where(ok, lam_probe.imag, np.inf), axis=1)
-    whirl = np.where(found | ~np.isfinite(first_fwd), whirl, first_fwd)
+    whirl = np.where(known, at_threshold, np.where(found | ~np.isfinite(first_fwd), whirl, first_fwd))
     ref = np.where(found, th, wn if (np.isfinite(wn) and lo <= wn <= hi) else hi)
     _, _, gamma, locked = evaluator.coefficients(ref[:, None], wn)
     _, _, _, locked_grid = evaluator.coefficients(grid, wn)

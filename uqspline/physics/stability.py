@@ -261,6 +261,7 @@ def find_thresholds(
     first_needed: np.ndarray | None = None,
     lazy_scan: bool = True,
     batched_refinement: bool = True,
+    tracker=None,
 ) -> ThresholdSearch:
     """Lowest speed in the grid where the largest real part turns positive, for many samples.
 
@@ -286,13 +287,15 @@ def find_thresholds(
     a golden-section search batched over samples that stops at the first positive growth.
     Unevaluated entries of ``growth_1_per_s`` are NaN. ``lazy_scan`` False scans the whole rest
     of the grid in one call; ``batched_refinement`` False refines each local maximum by bounded
-    Brent, one sample at a time (both for measuring what each shortcut gains).
+    Brent, one sample at a time (both for measuring what each shortcut gains). ``tracker``
+    (:mod:`uqspline.physics.threshold_search`): the crossing is bracketed by following the
+    critical eigenvalue (:func:`_tracked_bracket`) where it can be.
     """
     grid = np.unique(np.asarray(grid_rad_s, dtype=float))
     if not exhaustive:
         first_needed = np.zeros(n_rows, dtype=int) if first_needed is None else np.asarray(first_needed, dtype=int)
         return _lazy_thresholds(growth_rows, grid, n_rows, xtol_rad_s, refine_local_maxima, first_needed,
-                                lazy_scan, batched_refinement)
+                                lazy_scan, batched_refinement, tracker)
     rows_all = np.arange(n_rows)
     g = np.asarray(growth_rows(np.broadcast_to(grid, (n_rows, grid.size)), rows_all), dtype=float)
     evals = np.full(n_rows, grid.size, dtype=int)
@@ -406,8 +409,27 @@ def _golden_peaks(growth_rows, a, b, rows, xtol, evals):
     return hit_x, hit_g
 
 
+def _tracked_bracket(growth_rows, tracker, rows, a, b, ga, gb, xtol, evals):
+    """:func:`_secant_bracket` with the tracked eigenvalue's growth (``tracker.growth``; its steps
+    are linear solves, not counted in ``evals`` unless solved in full), the final upper end
+    verified by ``tracker.verify``; a bracket that cannot be tracked or does not stand is refined
+    again with ``growth_rows``. Returns b."""
+    out = np.array(b, dtype=float)
+    ok = tracker.start(rows, out)
+    if ok.any():
+        t = np.flatnonzero(ok)
+        steps = np.zeros(evals.shape, dtype=int)  # tracked steps: not eigenvalue problems
+        out[t] = _secant_bracket(lambda sp, r: tracker.growth(sp, r, evals), rows[t], a[t], b[t], ga[t], gb[t], xtol,
+                                 steps)
+        ok[t] = tracker.verify(rows[t], out[t], evals)
+    redo = np.flatnonzero(~ok)
+    if redo.size:
+        out[redo] = _secant_bracket(growth_rows, rows[redo], a[redo], b[redo], ga[redo], gb[redo], xtol, evals)
+    return out
+
+
 def _lazy_thresholds(growth_rows, grid, n_rows, xtol, refine_local_maxima, first_needed, lazy_scan=True,
-                     batched_refinement=True) -> ThresholdSearch:
+                     batched_refinement=True, tracker=None) -> ThresholdSearch:
     """:func:`find_thresholds` solving only what it must (see there)."""
     G = grid.size
     start = np.where(first_needed >= G, G, np.maximum(first_needed - 2, 0))
@@ -450,7 +472,11 @@ def _lazy_thresholds(growth_rows, grid, n_rows, xtol, refine_local_maxima, first
         open_[r] = False
     todo = np.flatnonzero(np.isnan(speed) & np.isfinite(lo_b))
     if todo.size:
-        speed[todo] = _secant_bracket(growth_rows, todo, lo_b[todo], hi_b[todo], g_lo[todo], g_hi[todo], xtol, evals)
+        bracket = (lo_b[todo], hi_b[todo], g_lo[todo], g_hi[todo], xtol, evals)
+        if tracker is None:
+            speed[todo] = _secant_bracket(growth_rows, todo, *bracket)
+        else:
+            speed[todo] = _tracked_bracket(growth_rows, tracker, todo, *bracket)
     return ThresholdSearch(speed, grid, g, evals)
 
 
