@@ -114,6 +114,17 @@ def test_locking_is_mu_T_at_the_slip_threshold_and_costs_no_model_run(rig, const
     assert ev.model_runs == 2 and ev.forward_calls == 1   # cached
 
 
+def test_forward_calls_split_over_worker_processes_give_the_same_thresholds(rig, constants, table4):
+    from uqspline.studies.executors import make_executor
+
+    theta = np.array([[0.12, 1.0, 0.9966], [0.2, 0.7, 0.998], [0.3, 1.4, 0.995], [0.15, 1.1, 0.997]])
+    here = cal.ForwardThresholds(rig, constants, table4)
+    with make_executor("processes", 2) as ex:
+        pooled = cal.ForwardThresholds(rig, constants, table4, executor=ex)
+        np.testing.assert_array_equal(pooled(theta), here(theta))
+    assert pooled.model_runs == here.model_runs > 4 and pooled.forward_calls == here.forward_calls == 1
+
+
 def test_threshold_depends_on_torque_and_mu_only_through_their_product(rig):
     out = uqspline.forward(rig, pd.DataFrame({"mu": [0.1, 0.1 / 0.4844], "torque_Nm": [1.0, 0.4844],
                                               "sfd_gas_fraction": 0.9966}))
@@ -387,3 +398,19 @@ def test_calibration_study_writes_its_outputs(tmp_path, rig):
                  "diagnostics.csv", "report/index.html", "figures/posteriors.png"):
         assert (tmp_path / name).exists(), name
     assert set(result["headline"]) >= {"mu", "clearance_scale", "sfd_gas_fraction"}
+
+
+@pytest.mark.slow
+def test_full_model_smc_gives_the_same_posterior_on_worker_processes(tmp_path, rig):
+    from uqspline.studies.kinds.calibration import run_calibration_study
+    from uqspline.studies.spec import ExecutionSpec
+
+    config = {"calibration": {"samplers": ["smc_model"], "model_forms": ["X0"], "smc_model": {"draws": 60, "chains": 2},
+                              "smc_model_wide_prior": False, "validation_draws": 10, "posterior_check_draws": 5,
+                              "no_discrepancy": False}}
+    out = {}
+    for kind in ("serial", "processes"):
+        run_calibration_study(config, rig, tmp_path / kind, quiet=True, execution=ExecutionSpec(kind, 2 if kind != "serial" else None))
+        out[kind] = pd.read_csv(tmp_path / kind / "posterior_summary.csv")
+    pd.testing.assert_frame_equal(out["serial"], out["processes"])
+

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import logging
 
+import contextlib
 import inspect
 import time
 from collections.abc import Mapping, Sequence
@@ -27,7 +28,9 @@ from uqspline.report.page import Report
 from uqspline.report.sections.calibration import (add_calibration_section, calibration_figures,
                                                   with_posterior_predictive)
 from uqspline.rig import Rig
+from uqspline.studies.executors import make_executor
 from uqspline.studies.schema import SchemaError, Table
+from uqspline.studies.spec import ExecutionSpec
 from uqspline.studies.schema.calibration import CALIBRATION, TABLES
 from uqspline.uq.calibration import (MODEL_PARAMETERS, PARAMETERS, CalibrationData, ForwardThresholds, PriorError,
                                      PriorSpec, RigConstants, SamplerResult, ThresholdSurrogate, best_fit_misfit,
@@ -220,7 +223,7 @@ def status_blocks(study: "Study") -> list[tuple[str, dict[str, Any]]]:
 def run(run: "StudyRun") -> Mapping[str, Any]:
     """Run the calibration study of ``run`` and write its outputs under ``run.output_dir``."""
     return run_calibration_study(run.study.tables, run.study.rig, run.output_dir, run.quiet,
-                                 base_dir=run.study.path.parent)
+                                 base_dir=run.study.path.parent, execution=run.execution)
 
 
 @dataclass
@@ -238,6 +241,7 @@ class _Context:
     timings: dict[str, float] = field(default_factory=dict)
     outputs: list[str] = field(default_factory=list)
     priors_by_label: dict[str, Mapping[str, PriorSpec]] = field(default_factory=dict)
+    execution: ExecutionSpec | None = None
 
     def say(self, text: str) -> None:
         if not self.quiet:
@@ -245,7 +249,7 @@ class _Context:
 
 
 def run_calibration_study(config: Mapping[str, Any], rig: Rig, out_dir: str | Path, quiet: bool = False,
-                          base_dir: str | Path | None = None) -> dict[str, Any]:
+                          base_dir: str | Path | None = None, execution: ExecutionSpec | None = None) -> dict[str, Any]:
     """Run a calibration study and write ``out_dir`` (files listed in ``docs/calibration.md``).
 
     Parameters
@@ -256,6 +260,8 @@ def run_calibration_study(config: Mapping[str, Any], rig: Rig, out_dir: str | Pa
     out_dir : output folder (created).
     base_dir : folder against which ``calibration.data`` is resolved (the study file's folder);
         default: the current directory. Without ``calibration.data``: the paper's Table 4.
+    execution : where the forward calls of the SMC runs through the full model go (the study's
+        ``[execution]`` resolved with the command line); default: this process.
 
     Returns
     -------
@@ -265,6 +271,7 @@ def run_calibration_study(config: Mapping[str, Any], rig: Rig, out_dir: str | Pa
     """
     started = time.perf_counter()
     ctx = _context(config, rig, out_dir, quiet, base_dir)
+    ctx.execution = execution
     runs = planned_runs(ctx.s, ctx.priors, ctx.wide)
     constants = rig_constants(ctx.rig_main)
     surrogate, vtable = None, None
@@ -342,20 +349,25 @@ def _sample(ctx: _Context, run: _Run, constants: RigConstants, surrogate: Thresh
     """Build the model of ``run`` and sample it."""
     s, seed = ctx.s, int(ctx.s.seed)
     t0 = time.perf_counter()
-    if run.predictor == "surrogate":
-        cm = build_model(ctx.data, run.priors, constants, surrogate=surrogate, discrepancy=run.discrepancy,
-                         locking_sd_log=run.locking_sd_log)
-    else:
-        rig_law = _rig_for(ctx.rig, run.law)
-        const_law = constants if run.law == s.amplitude_law else rig_constants(rig_law)
-        ev = ForwardThresholds(rig_law, const_law, ctx.data, s.speed_limit_rpm)
-        cm = build_model(ctx.data, run.priors, const_law, evaluator=ev, discrepancy=run.discrepancy,
-                         locking_sd_log=run.locking_sd_log)
-    if run.sampler == "nuts":
-        res = run_nuts(cm, seed=seed, label=run.label, compile_mode=s.compile_mode, **dict(s.nuts))
-    else:
-        opts = dict(s.smc if run.predictor == "surrogate" else s.smc_model)
-        res = run_smc(cm, seed=seed, label=run.label, compile_mode=s.compile_mode, **opts)
+    with contextlib.ExitStack() as stack:
+        if run.predictor == "surrogate":
+            cm = build_model(ctx.data, run.priors, constants, surrogate=surrogate, discrepancy=run.discrepancy,
+                             locking_sd_log=run.locking_sd_log)
+        else:
+            rig_law = _rig_for(ctx.rig, run.law)
+            const_law = constants if run.law == s.amplitude_law else rig_constants(rig_law)
+            spec = ctx.execution
+            executor = None
+            if spec is not None and spec.executor != "serial":
+                executor = stack.enter_context(make_executor(spec.executor, spec.workers, spec.scheduler))
+            ev = ForwardThresholds(rig_law, const_law, ctx.data, s.speed_limit_rpm, executor=executor)
+            cm = build_model(ctx.data, run.priors, const_law, evaluator=ev, discrepancy=run.discrepancy,
+                             locking_sd_log=run.locking_sd_log)
+        if run.sampler == "nuts":
+            res = run_nuts(cm, seed=seed, label=run.label, compile_mode=s.compile_mode, **dict(s.nuts))
+        else:
+            opts = dict(s.smc if run.predictor == "surrogate" else s.smc_model)
+            res = run_smc(cm, seed=seed, label=run.label, compile_mode=s.compile_mode, **opts)
     ctx.priors_by_label[run.label] = run.priors
     ctx.timings[f"{run.label}_s"] = time.perf_counter() - t0
     extra = f", {divergences(res)} divergences" if run.sampler == "nuts" else ""

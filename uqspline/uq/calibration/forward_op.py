@@ -6,10 +6,12 @@ parameter points in one :func:`uqspline.forward` call (results cached, model run
 """
 from __future__ import annotations
 
+import functools
 import time
 from typing import Any
 
 import numpy as np
+import pandas as pd
 
 from uqspline.forward import forward
 from uqspline.rig import Rig
@@ -31,12 +33,16 @@ class ForwardThresholds:
     threshold below ``speed_limit_rpm`` gets ``speed_limit_rpm`` (a lower bound: the likelihood
     of a stable run is then 1 to within 1e-8 for any discrepancy the priors allow); a failed run
     gets :data:`FAILED_RPM` (zero likelihood: a model that fails explains nothing) and is counted.
+    ``executor`` (optional, an executor of :mod:`uqspline.studies.executors`): each forward call
+    is split into one chunk per worker; the results are the same as in this process.
     """
 
     FAILED_RPM = -1.0e6
 
-    def __init__(self, rig: Rig, constants: RigConstants, data: CalibrationData, speed_limit_rpm: float = 9000.0):
+    def __init__(self, rig: Rig, constants: RigConstants, data: CalibrationData, speed_limit_rpm: float = 9000.0,
+                 executor=None):
         self.rig = rig
+        self.executor = executor
         self.constants = constants
         self.data = data
         self.speed_limit_rpm = float(speed_limit_rpm)
@@ -74,7 +80,7 @@ class ForwardThresholds:
             samples = forward_samples(c, todo[point, 0], d.torque_Nm[test], todo[point, 1],
                                       d.sfd_supply_pressure_gauge_Pa[test], gas_fraction=todo[point, 2])
             started = time.perf_counter()
-            out = forward(self.rig, samples, speed_range_rpm=(c.speed_range_rpm[0], self.speed_limit_rpm))
+            out = self._forward(samples)
             self.wall_s += time.perf_counter() - started
             self.forward_calls += 1
             self.model_runs += int(point.size)
@@ -84,6 +90,18 @@ class ForwardThresholds:
             pred[point, test] = np.where(failed, self.FAILED_RPM, np.minimum(th, self.speed_limit_rpm))
         for row, p in zip(todo, pred):
             self.cache[self._key(row)] = p
+
+    def _forward(self, samples: pd.DataFrame) -> pd.DataFrame:
+        """One forward call over ``samples``: in this process, or split into one chunk per worker
+        of ``executor`` (rows do not depend on the rows beside them: the same results)."""
+        model = functools.partial(forward, self.rig, speed_range_rpm=(self.constants.speed_range_rpm[0], self.speed_limit_rpm))
+        workers = getattr(self.executor, "n_workers", 1) if self.executor is not None else 1
+        if workers <= 1 or len(samples) < 2 * workers:
+            return model(samples)
+        bounds = np.linspace(0, len(samples), workers + 1).astype(int)
+        chunks = [samples.iloc[a:b] for a, b in zip(bounds[:-1], bounds[1:])]
+        parts = dict(self.executor.map_chunks(model, chunks))
+        return pd.concat([parts[i] for i in range(len(chunks))])
 
     def __call__(self, theta) -> np.ndarray:
         """Thresholds (n, tests) for parameter points (n, 3)."""
