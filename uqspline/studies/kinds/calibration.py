@@ -10,10 +10,9 @@ the tests file, the speed limit against the tests, the priors and the surrogate'
 """
 from __future__ import annotations
 
-import logging
-
 import contextlib
 import inspect
+import logging
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field, fields, replace
@@ -270,8 +269,7 @@ def run_calibration_study(config: Mapping[str, Any], rig: Rig, out_dir: str | Pa
         model), ``headline`` (posterior mean and 90 % interval of the main run), ``outputs``.
     """
     started = time.perf_counter()
-    ctx = _context(config, rig, out_dir, quiet, base_dir)
-    ctx.execution = execution
+    ctx = _context(config, rig, out_dir, quiet, base_dir, execution)
     runs = planned_runs(ctx.s, ctx.priors, ctx.wide)
     constants = rig_constants(ctx.rig_main)
     surrogate, vtable = None, None
@@ -303,7 +301,7 @@ def run_calibration_study(config: Mapping[str, Any], rig: Rig, out_dir: str | Pa
 
 
 def _context(config: Mapping[str, Any], rig: Rig, out_dir: str | Path, quiet: bool,
-             base_dir: str | Path | None) -> _Context:
+             base_dir: str | Path | None, execution: ExecutionSpec | None = None) -> _Context:
     """Read the settings, priors and tests; create the output folders."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -313,7 +311,7 @@ def _context(config: Mapping[str, Any], rig: Rig, out_dir: str | Path, quiet: bo
     wide = {k: p.widened(s.wider_prior_factor) for k, p in priors.items()}
     data_path = None if s.data is None else (Path(base_dir or ".") / s.data)
     data = load_calibration_data(data_path, s.series)
-    return _Context(s, rig, _rig_for(rig, s.amplitude_law), data, priors, wide, out, quiet)
+    return _Context(s, rig, _rig_for(rig, s.amplitude_law), data, priors, wide, out, quiet, execution=execution)
 
 
 def _rig_for(rig: Rig, law: str) -> Rig:
