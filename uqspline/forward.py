@@ -13,11 +13,18 @@ path of any number in the rig file (``bearings.b1.stiffness_N_per_m``,
 ``couplings.turbine_end.clearance_m``). Unknown names are refused before anything runs.
 
 Samples that change only the operating point (μ, T, clearances, the SFD, cross-coupled
-stiffness Q) share the assembled and reduced matrices; samples that change the structure
-(stiffness, geometry, masses, model form) are grouped by their structural values and each group
-is assembled once; a plain numeric field is checked by itself (``uqspline.rig.check_field``)
-instead of copying and revalidating the whole rig, and the tooth-pair stiffness is kept per
-geometry for the call. Everything is vectorised over the samples of a group. The threshold
+stiffness Q) share the assembled and reduced matrices. Samples that change only the stiffness of
+isotropic supports (``bearings.<name>.stiffness_N_per_m``) and the face width of spline couplings
+(``couplings.<name>.face_width_m``) share them too, on a rig in complex coordinates whose
+couplings stay elastic when locked: their stiffness changes enter the nominal structure's checked
+reduced basis as per-sample terms, each with its own first critical speed and coupling
+parameters (:mod:`uqspline.physics.structures`), once that basis is within the rig's
+``reduction_tolerance`` at every corner of the samples' box (``shared_basis=False`` solves them
+one structure at a time instead). Other samples that change the structure (geometry, masses,
+model form) are grouped by their structural values and each group is assembled once; a plain
+numeric field is checked by itself (``uqspline.rig.check_field``) instead of copying and
+revalidating the whole rig, and the tooth-pair stiffness is kept per geometry for the call.
+Everything is vectorised over the samples of a group. The threshold
 search skips what is provably stable (``docs/evaluation.md``, "What the threshold search
 skips"; ``shortcuts=ThresholdShortcuts(exhaustive=True)`` for the plain search).
 
@@ -74,7 +81,9 @@ Output columns (SI, speeds in r/min as the names say):
     (0 for the full model). The basis is the smallest one within the rig's
     ``[model] reduction_tolerance``; when none is, the full model is solved and ``model_dof`` is
     the full count (:func:`uqspline.physics.model.prepare_systems`). Within one call, the
-    structures after the first try its basis size first (their check runs all the same).
+    structures after the first try its basis size first (their check runs all the same). Samples
+    on the shared basis report the nominal structure's check (the check at the corners of their
+    box decides only whether they share it).
 """
 from __future__ import annotations
 
@@ -301,10 +310,169 @@ def _structural_rig(rig: Rig, values: Mapping[str, Any], pmap: ParameterMap) -> 
     return rig.with_numbers({p: (v.item() if isinstance(v, np.number) else v) for p, v in paths})
 
 
+def _shared_system(model: RigModel, basis: np.ndarray, projectors=()) -> tuple[dict, tuple[np.ndarray, ...]]:
+    """The coupling-elastic system of ``model`` on a given Ritz ``basis`` (full coordinates), with
+    the stiffness projectors ``projectors`` (full coordinates) as stiffness terms; and those
+    projectors reduced."""
+    from dataclasses import replace
+
+    from uqspline.physics.model import prepare
+    from uqspline.physics.stability import first_critical_speed
+    from uqspline.physics.state_space import StateBasis
+
+    p = prepare(model, reduced=False)
+    red = p.full.project(basis)
+    damper = basis.T @ p.damper_full @ basis
+    cross = tuple(basis.T @ P @ basis for P in p.cross_full)
+    stiff = tuple(basis.T @ P @ basis for P in projectors)
+    wn = first_critical_speed(red, upper_rad_s=max(model.speed_range_rad_s[1] * 3, 1.0))
+    key = (False,) * len(model.couplings)
+    return {key: replace(p, reduced=red, damper_reduced=damper, cross_reduced=cross, first_critical_speed_rad_s=wn,
+                         basis_full=None, basis_reduced=StateBasis.from_matrices(red, damper, cross, stiff))}, stiff
+
+
+def _shared_nominal(rig: Rig, pmap: ParameterMap, structural: list[str], tooth_cache: dict):
+    """(the nominal model, its checked coupling-elastic system, the bearings the samples change)
+    when the samples' structural fields and the rig allow one shared basis
+    (:mod:`uqspline.physics.structures`), else None."""
+    from uqspline.physics.structures import shared_field
+
+    paths = [p for c in structural for p in pmap.paths[c]]
+    if not all(shared_field(p) for p in paths):
+        return None
+    tables = rig.data["bearings"]
+    bearings = sorted({p.split(".")[1] for p in paths if p.startswith("bearings.")})
+    if any("stiffness_N_per_m" not in tables[b] or "speed_rpm" in tables[b] for b in bearings):
+        return None
+    model = build_model(rig, tooth_cache)
+    form = model.form
+    if (model.real_coordinates or model.rotor.supports or form.locked_coupling != "elastic"
+            or form.omega_reference != "first_critical"):
+        return None
+    system = next(iter(prepare_systems(model, True).values()))
+    if system.check.n_modes == 0 or system.reduced is None:
+        return None
+    return model, system, bearings
+
+
+def _shared_samples(rig, model, frame, pmap, structural, fast, bearings, tooth_cache, rows):
+    """Each sample's structural values checked field by field and its couplings built (a sample
+    refused gets its failed row in ``rows``): (indices, operating points, couplings, stiffness of
+    each bearing)."""
+    from dataclasses import replace
+
+    from uqspline.physics.assembly import _coupling_stiffness, _with_table1_amplitudes
+
+    ok_idx, ops, couplings, stiffness = [], [], [], {b: [] for b in bearings}
+    for i, (_, sample) in enumerate(frame.iterrows()):
+        try:
+            data = _structural_rig(rig, {c: sample[c] for c in structural}, pmap).data
+            cs = []
+            for c0 in model.couplings:
+                t = data["couplings"][c0.name]
+                kl, ka = _coupling_stiffness(c0.name, t, tooth_cache)
+                cs.append(_with_table1_amplitudes(replace(c0, face_width_m=float(t["face_width_m"]),
+                                                          lateral_stiffness_N_per_m=kl, angular_stiffness_N_m_per_rad=ka), t))
+            op = _operating_point(model, {c: sample[c] for c in fast}, pmap.paths)
+        except (ValueError, TypeError, KeyError, RigError) as exc:
+            rows[i] = _failed_row(model.couplings, str(exc))
+            continue
+        ok_idx.append(i)
+        ops.append(op)
+        couplings.append(cs)
+        for b in bearings:
+            stiffness[b].append(float(data["bearings"][b]["stiffness_N_per_m"]))
+    return ok_idx, ops, couplings, stiffness
+
+
+def _basis_holds_at_corners(rig, model, basis, n_modes, values, pmap, tooth_cache) -> bool:
+    """The shared basis (of ``n_modes`` Ritz modes) within the rig's reduction tolerance at every
+    corner of the box of the structural ``values``: against the corner's own basis of twice as
+    many modes, or its full model once that basis would reach half the full model's size (the
+    reference of :func:`uqspline.physics.model.prepare_systems`; :func:`uqspline.physics.model.reduction_error`)."""
+    from uqspline.physics.model import _prepare_all, reduction_error
+    from uqspline.physics.structures import corner_values
+
+    vs_full = 4 * n_modes >= model.rotor.n_dof
+    for corner in corner_values(values):
+        try:
+            m_c = build_model(_structural_rig(rig, corner, pmap), tooth_cache)
+            reference = None if vs_full else _prepare_all(m_c, True, 2 * n_modes)
+            error = reduction_error(m_c, _shared_system(m_c, basis)[0], reference)
+        except Exception:  # noqa: BLE001 - a corner that cannot be solved: structure by structure
+            return False
+        if not error <= model.reduction_tolerance:
+            return False
+    return True
+
+
+def _analyze_shared(model, systems, batch, ops, check, shortcuts) -> list[dict]:
+    """The rows of the samples of ``batch``, analysed in batches of structures whose scan grids
+    have the same length (a failing batch rerun sample by sample)."""
+    from uqspline.physics.model import StabilityEvaluator
+
+    def run(idx):
+        part_ops = [ops[j] for j in idx]
+        ev = StabilityEvaluator(model, OperatingPoints.of(part_ops), systems, True, structure=batch.take(idx))
+        return _results_rows(model, _analyze_batch(ev, shortcuts=shortcuts), part_ops, check)
+
+    rows: list[dict | None] = [None] * len(ops)
+    probe = StabilityEvaluator(model, OperatingPoints.of(ops), systems, True, structure=batch)
+    lengths = np.array([probe._grid(w).size for w in probe.critical_speeds_rad_s()])
+    for size in np.unique(lengths):
+        members = np.flatnonzero(lengths == size)
+        for start in range(0, len(members), BATCH):
+            part = members[start:start + BATCH]
+            try:
+                for j, row in zip(part, run(part)):
+                    rows[j] = row
+            except Exception:  # isolate the failing sample(s): rerun one by one
+                for j in part:
+                    try:
+                        rows[j] = run(np.array([j]))[0]
+                    except Exception as exc:  # noqa: BLE001 - recorded, never raised
+                        rows[j] = _failed_row(model.couplings, f"{type(exc).__name__}: {exc}")
+    return rows
+
+
+def _evaluate_shared(rig: Rig, frame: pd.DataFrame, pmap: ParameterMap, structural: list[str], fast: list[str],
+                     shortcuts, tooth_cache: dict) -> list[dict] | None:
+    """Structural samples that change only support stiffness and spline face widths, solved as one
+    batch on the nominal structure's checked reduced basis (:mod:`uqspline.physics.structures`),
+    once that basis holds at the corners of the samples' box; None when the rig, the samples or
+    the corners do not allow it (the caller then solves structure by structure)."""
+    from uqspline.physics.structures import stiffness_projectors, structure_batch
+
+    nominal = _shared_nominal(rig, pmap, structural, tooth_cache)
+    if nominal is None:
+        return None
+    model, system, bearings = nominal
+    basis = system.reduced.transform
+    rows: list[dict | None] = [None] * len(frame)
+    ok_idx, ops, couplings, stiffness = _shared_samples(rig, model, frame, pmap, structural, fast, bearings,
+                                                        tooth_cache, rows)
+    if not ok_idx:
+        return rows
+    values = {c: frame[c].to_numpy()[ok_idx] for c in structural}
+    if not _basis_holds_at_corners(rig, model, basis, system.check.n_modes, values, pmap, tooth_cache):
+        return None
+    systems, stiff = _shared_system(model, basis, stiffness_projectors(model, bearings))
+    batch = structure_batch(model, next(iter(systems.values())).reduced, stiff, bearings, stiffness, couplings)
+    definite = batch.supercritical_speed_rad_s > 0
+    for j in np.flatnonzero(~definite):
+        rows[ok_idx[j]] = _failed_row(model.couplings, "the sample's stiffness matrix is not positive definite")
+    keep = np.flatnonzero(definite)
+    if keep.size:
+        done = _analyze_shared(model, systems, batch.take(keep), [ops[j] for j in keep], system.check, shortcuts)
+        for j, row in zip(keep, done):
+            rows[ok_idx[j]] = row
+    return rows
+
+
 @single_blas_thread
 def forward(rig: Rig | str, samples: pd.DataFrame, operating_speed_rpm: float | None = None,
             speed_range_rpm: tuple[float, float] | None = None, reduced: bool = True,
-            shortcuts: ThresholdShortcuts | None = None) -> pd.DataFrame:
+            shortcuts: ThresholdShortcuts | None = None, shared_basis: bool = True) -> pd.DataFrame:
     """Evaluate the rig at every sample (row) of ``samples``; see the module docstring.
 
     Parameters
@@ -318,6 +486,10 @@ def forward(rig: Rig | str, samples: pd.DataFrame, operating_speed_rpm: float | 
     shortcuts : which parts of the threshold search may be skipped
         (:class:`uqspline.physics.model.ThresholdShortcuts`; default: every one whose conditions
         hold; ``ThresholdShortcuts(exhaustive=True)`` for the plain search).
+    shared_basis : solve structural samples that change only support stiffness and spline face
+        widths as one batch on the nominal structure's checked reduced basis (checked again at
+        the corners of their box; :mod:`uqspline.physics.structures`); False: one structure at a
+        time, each with its own basis.
     """
     if not isinstance(rig, Rig):
         rig = load_rig(rig)
@@ -335,9 +507,16 @@ def forward(rig: Rig | str, samples: pd.DataFrame, operating_speed_rpm: float | 
     fast = [c for c in samples.columns if c not in structural]
     rows: list[dict | None] = [None] * len(samples)
     frame = samples.reset_index(drop=True)
+    tooth_cache: dict = {}  # tooth-pair stiffness per geometry, for this call's structures
+    if structural and reduced and shared_basis:
+        shared = _evaluate_shared(rig, frame, pmap, structural, fast, shortcuts, tooth_cache)
+        if shared is not None:
+            model = build_model(rig, tooth_cache)
+            out = pd.DataFrame(shared, columns=_output_columns(model.couplings), index=samples.index)
+            return out.astype({"censored": bool, "locked": bool, "sfd_flooded": bool, "evaluations": int,
+                               "status": str, "message": str})
     groups = frame.groupby(structural, sort=False, dropna=False).indices if structural else {(): np.arange(len(frame))}
     columns = None
-    tooth_cache: dict = {}  # tooth-pair stiffness per geometry, for this call's structural groups
     sibling_modes = None  # the basis size that converged for this call's first structure
     for key, positions in groups.items():
         positions = np.asarray(positions)

@@ -18,9 +18,11 @@ import scipy.linalg
 
 from uqspline.physics.assembly import (RPM, OperatingPoint, OperatingPoints, RigModel, SFDModel, build_model, rad_s_to_rpm,
                                        rpm_to_rad_s)
-from uqspline.physics.reduction import ReductionCheck, mode_errors, ritz_basis
+from uqspline.physics.reduction import (ReductionCheck, check_speeds_rad_s, error_against, modes_in_range,
+                                        reduction_error, reference_eigenvalues, ritz_basis)
 from uqspline.physics.rotor import RotorMatrices, assemble, lateral_dof, plane_basis, realified, realify
 from uqspline.physics.state_space import StateBasis
+from uqspline.physics.structures import StructureBatch
 from uqspline.physics.spline import friction_coefficients, x0_implied_state
 from uqspline.physics.stability import (NEUTRAL_TOLERANCE, first_critical_speed, first_forward_log_decrement,
                                         log_decrement, stability_margin)
@@ -29,7 +31,7 @@ from uqspline.util.blas import single_blas_thread
 
 __all__ = ["NEUTRAL_TOLERANCE", "OperatingPoint", "OperatingPoints", "PreparedSystem", "RPM", "RigModel", "SFDModel",
            "StabilityEvaluator", "StabilityResult", "ThresholdShortcuts", "analyze", "analyze_batch", "build_model", "stability_margin",
-           "first_forward_log_decrement", "make_evaluator", "prepare", "prepare_systems",
+           "first_forward_log_decrement", "make_evaluator", "prepare", "prepare_systems", "check_speeds_rad_s", "reduction_error",
            "rad_s_to_rpm", "rpm_to_rad_s"]
 
 
@@ -142,7 +144,10 @@ class StabilityEvaluator:
     Holds the prepared systems it needs (one per coupling state that occurs: with
     ``locked_coupling = "rigid"`` a locked coupling changes the structure). Speeds are passed
     as arrays of shape (S, G) — or (G,), the same speeds for every sample — and results come
-    back with shape (S, G, ...).
+    back with shape (S, G, ...). ``structure``: the per-sample structures of a batch on one
+    shared basis (:mod:`uqspline.physics.structures`; their stiffness changes are terms of the
+    elastic system's state basis), each with its own first critical speed, coupling parameters
+    and scan grid.
     """
 
     model: RigModel
@@ -150,6 +155,7 @@ class StabilityEvaluator:
     systems: Mapping[tuple[bool, ...], PreparedSystem]
     reduced: bool = True
     whirl_iterations: int = 30
+    structure: StructureBatch | None = None  # per-sample structures on one shared basis
 
     @property
     def op(self) -> OperatingPoint:
@@ -165,6 +171,21 @@ class StabilityEvaluator:
     @property
     def first_critical_speed_rad_s(self) -> float:
         return self.elastic.first_critical_speed_rad_s
+
+    def critical_speeds_rad_s(self, rows=None) -> np.ndarray:
+        """The first critical speed of each sample (R,): the structure's own in a shared-basis batch."""
+        if self.structure is not None:
+            return self.structure.rows(rows)[1]
+        return np.full(len(self.ops) if rows is None else len(rows), self.first_critical_speed_rad_s)
+
+    def _reference(self, rows):
+        """wn in ω = |Ω − wn|: a scalar, or (R, 1) per structure."""
+        return self.first_critical_speed_rad_s if self.structure is None else self.critical_speeds_rad_s(rows)[:, None]
+
+    def coupling(self, k: int, rows=None):
+        """Coupling ``k``, with per-sample parameters in a shared-basis batch."""
+        c = self.model.couplings[k]
+        return c if self.structure is None else self.structure.coupling(c, k, rows)
 
     def _system_for(self, locked_row: tuple[bool, ...]) -> PreparedSystem:
         if self.model.form.locked_coupling != "rigid":
@@ -186,8 +207,8 @@ class StabilityEvaluator:
         ref = np.broadcast_to(np.asarray(reference, dtype=float), speeds.shape) if np.ndim(reference) else reference
         mu, torque = ops.mu[:, None], ops.torque_Nm[:, None]
         out = [[], [], [], []]
-        for k, c in enumerate(self.model.couplings):
-            t = friction_coefficients(c, self.model.form, mu, torque, speeds, ref, clearance_m=ops.clearances_m[:, k, None])
+        for k in range(len(self.model.couplings)):
+            t = friction_coefficients(self.coupling(k, rows), self.model.form, mu, torque, speeds, ref, clearance_m=ops.clearances_m[:, k, None])
             for lst, arr in zip(out, (t.lateral_damping_N_s_per_m, t.angular_damping_N_m_s_per_rad,
                                       t.friction_torque_ratio, t.locked)):
                 lst.append(np.broadcast_to(arr, speeds.shape))
@@ -203,7 +224,7 @@ class StabilityEvaluator:
         ``signed`` False the real formulation skips the whirl direction (no eigenvectors): one
         member of each conjugate pair, Im λ ≥ 0 — enough for growth rates."""
         speeds = self._speeds(speeds, rows)
-        wn = self.first_critical_speed_rad_s
+        wn = self._reference(rows)
         if self.model.form.omega_reference == "whirl":
             return self._eigenvalues_whirl(speeds, wn, rows)
         cl, ca, _, locked = self.coefficients(speeds, wn, rows)
@@ -216,8 +237,9 @@ class StabilityEvaluator:
         flat_speed = speeds.reshape(-1)
         flat_cl, flat_ca = cl.reshape(S * G, -1), ca.reshape(S * G, -1)
         c_sfd, q = rep(ops.sfd_damping_N_s_per_m), rep(ops.cross_coupling_N_per_m)
+        dk = None if self.structure is None else rep(self.structure.rows(rows)[0])
         if self.model.form.locked_coupling != "rigid" or not locked.any():
-            lam = self.elastic.basis(self.reduced).eigenvalues(flat_speed, flat_cl, flat_ca, c_sfd, q, signed)
+            lam = self.elastic.basis(self.reduced).eigenvalues(flat_speed, flat_cl, flat_ca, c_sfd, q, signed, dk)
         else:
             flat_locked = locked.reshape(S * G, -1)
             width = self.elastic.basis(self.reduced).constant.shape[0] * (1 + self.elastic.full.has_hysteretic)
@@ -233,7 +255,7 @@ class StabilityEvaluator:
     def _eigenvalues_whirl(self, speeds, wn, rows):
         """ω = |Ω − ωr| with ωr the whirl frequency of the least stable forward mode: fixed-point
         iteration per (sample, speed), from ωr = wn, stopped at 1e-6 relative change."""
-        ref = np.full(speeds.shape, wn)
+        ref = np.array(np.broadcast_to(wn, speeds.shape), dtype=float)
         lam = None
         for _ in range(self.whirl_iterations):
             cl, ca, _, locked = self.coefficients(speeds, ref, rows)
@@ -280,18 +302,27 @@ class StabilityEvaluator:
         """State matrices (R, 2n, 2n) of the samples ``rows`` at one speed (R,) each (when
         :attr:`trackable`)."""
         speeds = np.asarray(speeds, dtype=float)
-        cl, ca, _, _ = self.coefficients(speeds[:, None], self.first_critical_speed_rad_s, rows)
+        cl, ca, _, _ = self.coefficients(speeds[:, None], self._reference(rows), rows)
         ops = self.ops.take(rows)
+        dk = None if self.structure is None else self.structure.rows(rows)[0]
         return self.elastic.basis(self.reduced).state_matrices(speeds, cl[:, 0], ca[:, 0], ops.sfd_damping_N_s_per_m,
-                                                               ops.cross_coupling_N_per_m)
+                                                               ops.cross_coupling_N_per_m, dk=dk)
 
     def scan_grid(self) -> np.ndarray:
         """Scan grid: uniform at the rig's scan step, plus points close to wn on both sides where
-        the Coulomb coefficients are singular and thresholds start (§3.1)."""
+        the Coulomb coefficients are singular and thresholds start (§3.1); (S, G) in a
+        shared-basis batch, each structure's own (of equal length: ``forward`` batches them so)."""
+        if self.structure is None:
+            return self._grid(self.first_critical_speed_rad_s)
+        grids = [self._grid(w) for w in self.critical_speeds_rad_s()]
+        if len({g.size for g in grids}) != 1:
+            raise ValueError("the structures of a batch have scan grids of different lengths")
+        return np.array(grids)
+
+    def _grid(self, wn: float) -> np.ndarray:
         lo, hi = self.model.speed_range_rad_s
         n = max(int(np.ceil((hi - lo) / self.model.scan_step_rad_s)), 2)
         grid = np.linspace(lo, hi, n + 1)
-        wn = self.first_critical_speed_rad_s
         if np.isfinite(wn) and lo < wn < hi:
             offs = np.array([1e-3, 1e-2])
             near = np.concatenate([wn * (1 - offs), wn * (1 + offs)])
@@ -329,75 +360,6 @@ def _prepare_all(model: RigModel, reduced: bool, n_modes: int | None,
     return systems
 
 
-def check_speeds_rad_s(model: RigModel, critical_speed_rad_s: float) -> np.ndarray:
-    """Where the reduced model is checked against the full one: both ends and the middle of the
-    analysed range, and just above the first critical speed when it lies in the range."""
-    lo, hi = model.speed_range_rad_s
-    speeds = [max(lo, 1e-3 * hi), 0.5 * (lo + hi), hi]
-    if np.isfinite(critical_speed_rad_s) and lo < critical_speed_rad_s < hi:
-        speeds.append(min(critical_speed_rad_s * 1.01, hi))
-    return np.unique(speeds)
-
-
-@dataclass(frozen=True)
-class _Reference:
-    """The eigenvalues a candidate basis is compared with: a richer reduced model (or the full
-    one) at the check speeds, and its first critical speed."""
-
-    speeds_rad_s: np.ndarray
-    eigenvalues: np.ndarray  # (speeds, 2n)
-    first_critical_speed_rad_s: float
-
-
-def _reference(model: RigModel, systems: Mapping[tuple[bool, ...], PreparedSystem],
-               reference: Mapping[tuple[bool, ...], PreparedSystem] | None) -> _Reference:
-    """The richer model ``reference`` (None: the full model of ``systems``) at
-    :func:`check_speeds_rad_s` of its own first critical speed, at the rig's operating point."""
-    if reference is None:
-        other = replace(make_evaluator(model, None, True, systems), reduced=False)
-        wn = first_critical_speed(other.elastic.full, upper_rad_s=max(model.speed_range_rad_s[1] * 3, 1.0))
-    else:
-        other = make_evaluator(model, None, True, reference)
-        wn = other.first_critical_speed_rad_s
-    speeds = check_speeds_rad_s(model, wn)
-    return _Reference(speeds, other.eigenvalues(speeds)[0], wn)
-
-
-def _error_against(model: RigModel, systems: Mapping[tuple[bool, ...], PreparedSystem], ref: _Reference) -> float:
-    reduced = make_evaluator(model, None, True, systems)
-    lam_r = reduced.eigenvalues(ref.speeds_rad_s)[0]
-    worst = max((float(np.max(e, initial=0.0)) for e in
-                 (mode_errors(lf, lr, 2 * model.speed_range_rad_s[1])[2] for lf, lr in zip(ref.eigenvalues, lam_r))),
-                default=0.0)
-    wn, wn_ref = reduced.first_critical_speed_rad_s, ref.first_critical_speed_rad_s
-    if np.isfinite(wn) != np.isfinite(wn_ref):
-        return float("inf")
-    if np.isfinite(wn) and wn_ref > 0:
-        worst = max(worst, abs(wn - wn_ref) / wn_ref)
-    return worst
-
-
-def reduction_error(model: RigModel, systems: Mapping[tuple[bool, ...], PreparedSystem],
-                    reference: Mapping[tuple[bool, ...], PreparedSystem] | None = None) -> float:
-    """Largest relative difference of the reduced model ``systems`` from ``reference`` (a richer
-    reduced model; None: the full model) at the rig's own operating point: over every watched
-    mode of the reference (:func:`uqspline.physics.reduction.mode_errors`, whirling up to twice
-    the top of the range) at :func:`check_speeds_rad_s` of the reference's first critical speed,
-    and of the first critical speed."""
-    return _error_against(model, systems, _reference(model, systems, reference))
-
-
-def _modes_in_range(model: RigModel, systems: Mapping[tuple[bool, ...], PreparedSystem]) -> int:
-    """Undamped modes of the non-rotating full model (couplings elastic, supports at their
-    reference) whirling at most twice the top of the range: the fewest a basis may hold."""
-    import scipy.linalg
-
-    full = systems[(False,) * len(model.couplings)].full
-    w2 = scipy.linalg.eigh(full.stiffness, full.mass, eigvals_only=True)
-    count = int(np.sum(w2 <= (2 * model.speed_range_rad_s[1]) ** 2))
-    return count // 2 if full.real else count
-
-
 def prepare_systems(model: RigModel, reduced: bool = True,
                     sibling_modes: int | None = None) -> dict[tuple[bool, ...], PreparedSystem]:
     """The prepared systems a model form needs: the elastic one, plus one per combination of
@@ -424,7 +386,7 @@ def prepare_systems(model: RigModel, reduced: bool = True,
     assembled: dict = {}
     lo = max(model.reduced_modes, sibling_modes or 0)
     probe = _prepare_all(model, True, lo, assembled)
-    needed = _modes_in_range(model, probe)
+    needed = modes_in_range(model, probe)
     if needed > lo:
         lo, probe = needed, _prepare_all(model, True, needed, assembled)
     # Candidates lo..hi against one reference of 2·hi modes: a sibling's size is tried alone first.
@@ -433,10 +395,10 @@ def prepare_systems(model: RigModel, reduced: bool = True,
     while True:
         vs_full = 4 * hi >= n_full
         reference = None if vs_full else _prepare_all(model, True, 2 * hi, assembled)
-        ref = _reference(model, systems if reference is None else reference, reference)
+        ref = reference_eigenvalues(model, systems if reference is None else reference, reference)
         for modes in range(lo, hi + 1):
             systems = probe if modes == lo and probe is not None else _prepare_all(model, True, modes, assembled)
-            error = _error_against(model, systems, ref)
+            error = error_against(model, systems, ref)
             if error <= tol:
                 check = ReductionCheck(modes, dof(systems), full_dof, error, tol, vs_full)
                 return {k: replace(v, check=check) for k, v in systems.items()}
@@ -490,10 +452,14 @@ class StabilityResult:
 def _x0_implied(evaluator: StabilityEvaluator, speeds: np.ndarray):
     """Implied relative eccentricity and X0 amplitude (S, nc) at one speed per sample."""
     model, ops = evaluator.model, evaluator.ops
-    wn = evaluator.first_critical_speed_rad_s
+    wn = evaluator.first_critical_speed_rad_s if evaluator.structure is None else evaluator.critical_speeds_rad_s()
     ecc, amp = [], []
-    for c in model.couplings:
-        e, x0 = x0_implied_state(c, model.form, ops.mu, ops.torque_Nm, speeds, wn)
+    for k in range(len(model.couplings)):
+        c = evaluator.coupling(k)
+        e, x0 = x0_implied_state(c, model.form, ops.mu, ops.torque_Nm, speeds if evaluator.structure is None
+                                 else speeds[:, None], wn if evaluator.structure is None else wn[:, None])
+        if evaluator.structure is not None:
+            e, x0 = np.asarray(e)[:, 0], np.asarray(x0)[:, 0]
         ecc.append(e)
         amp.append(x0)
     S = len(ops)
@@ -520,9 +486,10 @@ def analyze_batch(evaluator: StabilityEvaluator, grid: np.ndarray | None = None,
     """
     model = evaluator.model
     S = len(evaluator.ops)
-    wn = evaluator.first_critical_speed_rad_s
+    wn = evaluator.critical_speeds_rad_s()
     lo, hi = model.speed_range_rad_s
-    grid = np.unique(evaluator.scan_grid() if grid is None else np.asarray(grid, dtype=float))
+    grid = evaluator.scan_grid() if grid is None else np.asarray(grid, dtype=float)
+    grid = np.unique(grid) if grid.ndim == 1 else grid
     search, critical = search_thresholds(evaluator, grid, ThresholdShortcuts() if shortcuts is None else shortcuts)
     th = search.speed_rad_s
     found = np.isfinite(th)
@@ -551,9 +518,9 @@ def analyze_batch(evaluator: StabilityEvaluator, grid: np.ndarray | None = None,
     ok = np.isfinite(lam_probe) & (lam_probe.imag > 0) & (np.abs(lam_probe.real) < lam_probe.imag)
     first_fwd = np.min(np.where(ok, lam_probe.imag, np.inf), axis=1)
     whirl = np.where(known, at_threshold, np.where(found | ~np.isfinite(first_fwd), whirl, first_fwd))
-    ref = np.where(found, th, wn if (np.isfinite(wn) and lo <= wn <= hi) else hi)
-    _, _, gamma, locked = evaluator.coefficients(ref[:, None], wn)
-    _, _, _, locked_grid = evaluator.coefficients(grid, wn)
+    ref = np.where(found, th, np.where(np.isfinite(wn) & (lo <= wn) & (wn <= hi), wn, hi))
+    _, _, gamma, locked = evaluator.coefficients(ref[:, None], evaluator._reference(None))
+    _, _, _, locked_grid = evaluator.coefficients(grid, evaluator._reference(None))
     slip_possible = model.form.slip_criterion != "none" and len(model.couplings) > 0
     ecc, amp = _x0_implied(evaluator, np.where(found, th, model.max_operating_speed_rad_s))
     results = []
@@ -563,7 +530,7 @@ def analyze_batch(evaluator: StabilityEvaluator, grid: np.ndarray | None = None,
         else:
             status = "locked" if slip_possible and locked_grid[i].all() else "stable_in_range"
         results.append(StabilityResult(
-            first_critical_speed_rad_s=wn,
+            first_critical_speed_rad_s=float(wn[i]),
             threshold_speed_rad_s=float(th[i]) if found[i] else None,
             whirl_frequency_rad_s=float(whirl[i]),
             friction_torque_ratio=tuple(float(g) for g in gamma[i, 0]),
@@ -573,7 +540,7 @@ def analyze_batch(evaluator: StabilityEvaluator, grid: np.ndarray | None = None,
             growth_at_operating_1_per_s=float(growth_op[i]),
             status=status,
             evaluations=int(search.evaluations[i] + probes[i]),
-            scan_speeds_rad_s=grid,
+            scan_speeds_rad_s=grid if grid.ndim == 1 else grid[i],
             scan_growth_1_per_s=search.growth_1_per_s[i],
             first_forward_log_dec=float(first_forward[i]),
             x0_implied_eccentricity_m=tuple(float(x) for x in ecc[i]),

@@ -10,12 +10,18 @@ re-diagonalised. The reduction is checked against the full-order model in the te
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING, Mapping
 
 import numpy as np
+import scipy.linalg
 from scipy.linalg import eigh
 
 from uqspline.physics.rotor import RotorMatrices, Rotor, lateral_dof
+
+if TYPE_CHECKING:
+    from uqspline.physics.assembly import RigModel
+    from uqspline.physics.model import PreparedSystem
 
 
 def ritz_basis(matrices: RotorMatrices, rotor: Rotor, n_modes: int,
@@ -102,3 +108,77 @@ class ReductionCheck:
     @property
     def fell_back(self) -> bool:
         return self.n_modes == 0 and self.max_relative_error > self.tolerance
+
+
+# --- the check of a reduced model against a richer one (model.prepare_systems) -------------
+
+def check_speeds_rad_s(model: RigModel, critical_speed_rad_s: float) -> np.ndarray:
+    """Where the reduced model is checked against the full one: both ends and the middle of the
+    analysed range, and just above the first critical speed when it lies in the range."""
+    lo, hi = model.speed_range_rad_s
+    speeds = [max(lo, 1e-3 * hi), 0.5 * (lo + hi), hi]
+    if np.isfinite(critical_speed_rad_s) and lo < critical_speed_rad_s < hi:
+        speeds.append(min(critical_speed_rad_s * 1.01, hi))
+    return np.unique(speeds)
+
+
+@dataclass(frozen=True)
+class Reference:
+    """The eigenvalues a candidate basis is compared with: a richer reduced model (or the full
+    one) at the check speeds, and its first critical speed."""
+
+    speeds_rad_s: np.ndarray
+    eigenvalues: np.ndarray  # (speeds, 2n)
+    first_critical_speed_rad_s: float
+
+
+def reference_eigenvalues(model: RigModel, systems: Mapping[tuple[bool, ...], PreparedSystem],
+               reference: Mapping[tuple[bool, ...], PreparedSystem] | None) -> Reference:
+    """The richer model ``reference`` (None: the full model of ``systems``) at
+    :func:`check_speeds_rad_s` of its own first critical speed, at the rig's operating point."""
+    from uqspline.physics.model import make_evaluator
+    from uqspline.physics.stability import first_critical_speed
+
+    if reference is None:
+        other = replace(make_evaluator(model, None, True, systems), reduced=False)
+        wn = first_critical_speed(other.elastic.full, upper_rad_s=max(model.speed_range_rad_s[1] * 3, 1.0))
+    else:
+        other = make_evaluator(model, None, True, reference)
+        wn = other.first_critical_speed_rad_s
+    speeds = check_speeds_rad_s(model, wn)
+    return Reference(speeds, other.eigenvalues(speeds)[0], wn)
+
+
+def error_against(model: RigModel, systems: Mapping[tuple[bool, ...], PreparedSystem], ref: Reference) -> float:
+    from uqspline.physics.model import make_evaluator
+
+    reduced = make_evaluator(model, None, True, systems)
+    lam_r = reduced.eigenvalues(ref.speeds_rad_s)[0]
+    worst = max((float(np.max(e, initial=0.0)) for e in
+                 (mode_errors(lf, lr, 2 * model.speed_range_rad_s[1])[2] for lf, lr in zip(ref.eigenvalues, lam_r))),
+                default=0.0)
+    wn, wn_ref = reduced.first_critical_speed_rad_s, ref.first_critical_speed_rad_s
+    if np.isfinite(wn) != np.isfinite(wn_ref):
+        return float("inf")
+    if np.isfinite(wn) and wn_ref > 0:
+        worst = max(worst, abs(wn - wn_ref) / wn_ref)
+    return worst
+
+
+def reduction_error(model: RigModel, systems: Mapping[tuple[bool, ...], PreparedSystem],
+                    reference: Mapping[tuple[bool, ...], PreparedSystem] | None = None) -> float:
+    """Largest relative difference of the reduced model ``systems`` from ``reference`` (a richer
+    reduced model; None: the full model) at the rig's own operating point: over every watched
+    mode of the reference (:func:`uqspline.physics.reduction.mode_errors`, whirling up to twice
+    the top of the range) at :func:`check_speeds_rad_s` of the reference's first critical speed,
+    and of the first critical speed."""
+    return error_against(model, systems, reference_eigenvalues(model, systems, reference))
+
+
+def modes_in_range(model: RigModel, systems: Mapping[tuple[bool, ...], PreparedSystem]) -> int:
+    """Undamped modes of the non-rotating full model (couplings elastic, supports at their
+    reference) whirling at most twice the top of the range: the fewest a basis may hold."""
+    full = systems[(False,) * len(model.couplings)].full
+    w2 = scipy.linalg.eigh(full.stiffness, full.mass, eigvals_only=True)
+    count = int(np.sum(w2 <= (2 * model.speed_range_rad_s[1]) ** 2))
+    return count // 2 if full.real else count

@@ -194,7 +194,8 @@ class ThresholdResult:
 @dataclass(frozen=True)
 class ThresholdSearch:
     """Outcome of a batched threshold search over S samples: ``speed_rad_s`` (S,) with NaN where
-    stable in range, the scan grid (G,), the growth at the grid (S, G), evaluations (S,)."""
+    stable in range, the scan grid (G,) — or (S, G), each sample's own —, the growth at the grid
+    (S, G), evaluations (S,)."""
 
     speed_rad_s: np.ndarray
     grid_rad_s: np.ndarray
@@ -266,7 +267,8 @@ def find_thresholds(
     """Lowest speed in the grid where the largest real part turns positive, for many samples.
 
     ``growth_rows(speeds, rows)`` returns the largest real part at ``speeds`` (R, K) for the
-    samples ``rows`` (R,). A bracketing search:
+    samples ``rows`` (R,). ``grid_rad_s`` is one grid (G,) for every sample or each sample's own
+    (n_rows, G), ascending. A bracketing search:
 
     1. scan the grid (one batched call for all samples);
     2. at each interior local maximum of a sample's sampled growth below its first positive
@@ -291,38 +293,43 @@ def find_thresholds(
     (:mod:`uqspline.physics.threshold_search`): the crossing is bracketed by following the
     critical eigenvalue (:func:`_tracked_bracket`) where it can be.
     """
-    grid = np.unique(np.asarray(grid_rad_s, dtype=float))
+    grid_in = np.asarray(grid_rad_s, dtype=float)
+    if grid_in.ndim == 1:
+        grid_in = np.unique(grid_in)
+    grid = np.broadcast_to(grid_in, (n_rows, grid_in.shape[-1]))  # each sample's own grid (rows ascending)
     if not exhaustive:
         first_needed = np.zeros(n_rows, dtype=int) if first_needed is None else np.asarray(first_needed, dtype=int)
-        return _lazy_thresholds(growth_rows, grid, n_rows, xtol_rad_s, refine_local_maxima, first_needed,
-                                lazy_scan, batched_refinement, tracker)
+        res = _lazy_thresholds(growth_rows, grid, n_rows, xtol_rad_s, refine_local_maxima, first_needed,
+                               lazy_scan, batched_refinement, tracker)
+        return replace(res, grid_rad_s=grid_in)
     rows_all = np.arange(n_rows)
-    g = np.asarray(growth_rows(np.broadcast_to(grid, (n_rows, grid.size)), rows_all), dtype=float)
-    evals = np.full(n_rows, grid.size, dtype=int)
+    G = grid.shape[1]
+    g = np.asarray(growth_rows(grid, rows_all), dtype=float)
+    evals = np.full(n_rows, G, dtype=int)
     speed = np.full(n_rows, np.nan)
     lo_b = np.full(n_rows, np.nan)
     hi_b = np.full(n_rows, np.nan)
     g_lo = np.full(n_rows, np.nan)
     g_hi = np.full(n_rows, np.nan)
     for i in range(n_rows):
-        gi = g[i]
+        gi, xi = g[i], grid[i]
         if gi[0] > 0:
-            speed[i] = grid[0]
+            speed[i] = xi[0]
             continue
         positive = np.flatnonzero(gi > 0)
-        first = positive[0] if positive.size else grid.size
+        first = positive[0] if positive.size else G
         if positive.size:
-            lo_b[i], hi_b[i], g_lo[i], g_hi[i] = grid[first - 1], grid[first], gi[first - 1], gi[first]
-        peaks = [j for j in range(1, min(first, grid.size - 1)) if gi[j] >= gi[j - 1] and gi[j] >= gi[j + 1]]
+            lo_b[i], hi_b[i], g_lo[i], g_hi[i] = xi[first - 1], xi[first], gi[first - 1], gi[first]
+        peaks = [j for j in range(1, min(first, G - 1)) if gi[j] >= gi[j - 1] and gi[j] >= gi[j + 1]]
         for j in peaks[:refine_local_maxima]:
-            x, gx = _brent_peak(growth_rows, i, grid[j - 1], grid[j + 1], xtol_rad_s, evals)
+            x, gx = _brent_peak(growth_rows, i, xi[j - 1], xi[j + 1], xtol_rad_s, evals)
             if gx > 0:
-                lo_b[i], hi_b[i], g_lo[i], g_hi[i] = grid[j - 1], x, gi[j - 1], gx
+                lo_b[i], hi_b[i], g_lo[i], g_hi[i] = xi[j - 1], x, gi[j - 1], gx
                 break
     todo = np.flatnonzero(np.isnan(speed) & np.isfinite(lo_b))
     if todo.size:
         speed[todo] = _illinois(growth_rows, todo, lo_b[todo], hi_b[todo], g_lo[todo], g_hi[todo], xtol_rad_s, evals)
-    return ThresholdSearch(speed, grid, g, evals)
+    return ThresholdSearch(speed, grid_in, g, evals)
 
 
 SCAN_CHUNK = 6  # grid points per sample in the first batched call of the lazy scan
@@ -355,9 +362,10 @@ def _secant_bracket(growth_rows, rows, a, b, ga, gb, xtol, evals, max_iter=60):
 def _lazy_scan(growth_rows, grid, start, chunk=SCAN_CHUNK, later=SCAN_NEXT):
     """Growth at the grid from index ``start[i]`` on, in chunks batched over the samples still
     scanning (``chunk`` points per sample first, ``later`` points afterwards), until each
-    sample's first positive point. Returns the growth (S, G) (NaN where not evaluated), the
-    index of the first positive point (G if none) and evaluations (S,)."""
-    S, G = start.size, grid.size
+    sample's first positive point; ``grid`` (S, G): each sample's own. Returns the growth (S, G)
+    (NaN where not evaluated), the index of the first positive point (G if none) and evaluations
+    (S,)."""
+    S, G = grid.shape
     g = np.full((S, G), np.nan)
     first = np.full(S, G)
     evals = np.zeros(S, dtype=int)
@@ -367,7 +375,7 @@ def _lazy_scan(growth_rows, grid, start, chunk=SCAN_CHUNK, later=SCAN_NEXT):
         rows = np.flatnonzero(active)
         k = int(min(chunk, (G - pos[rows]).max()))
         idx = np.minimum(pos[rows, None] + np.arange(k), G - 1)
-        vals = np.asarray(growth_rows(grid[idx], rows), dtype=float)
+        vals = np.asarray(growth_rows(grid[rows[:, None], idx], rows), dtype=float)
         g[rows[:, None], idx] = vals
         evals[rows] += np.minimum(k, G - pos[rows])  # a row's repeated last point is not its own work
         hit = vals > 0
@@ -431,20 +439,21 @@ def _tracked_bracket(growth_rows, tracker, rows, a, b, ga, gb, xtol, evals):
 def _lazy_thresholds(growth_rows, grid, n_rows, xtol, refine_local_maxima, first_needed, lazy_scan=True,
                      batched_refinement=True, tracker=None) -> ThresholdSearch:
     """:func:`find_thresholds` solving only what it must (see there)."""
-    G = grid.size
+    G = grid.shape[1]
     start = np.where(first_needed >= G, G, np.maximum(first_needed - 2, 0))
     g, first, evals = _lazy_scan(growth_rows, grid, start, *((SCAN_CHUNK, SCAN_NEXT) if lazy_scan else (G, G)))
     speed = np.full(n_rows, np.nan)
     lo_b, hi_b, g_lo, g_hi = (np.full(n_rows, np.nan) for _ in range(4))
     at_start = (first < G) & (first == start)
-    speed[at_start & (first == 0)] = grid[0]
+    zero = at_start & (first == 0)
+    speed[zero] = grid[zero, 0]
     back = np.flatnonzero(at_start & (first > 0))  # a proven-stable point rounded positive: bracket from below
     if back.size:
-        g[back, first[back] - 1] = growth_rows(grid[first[back] - 1][:, None], back)[:, 0]
+        g[back, first[back] - 1] = growth_rows(grid[back, first[back] - 1][:, None], back)[:, 0]
         evals[back] += 1
     bracket = (first < G) & ~(at_start & (first == 0))
     rows = np.flatnonzero(bracket)
-    lo_b[rows], hi_b[rows] = grid[first[rows] - 1], grid[first[rows]]
+    lo_b[rows], hi_b[rows] = grid[rows, first[rows] - 1], grid[rows, first[rows]]
     g_lo[rows], g_hi[rows] = g[rows, first[rows] - 1], g[rows, first[rows]]
     # Interior local maxima below the first positive point, lowest first, that are not provably stable.
     peaks = []
@@ -461,14 +470,14 @@ def _lazy_thresholds(growth_rows, grid, n_rows, xtol, refine_local_maxima, first
             break
         j = np.array([peaks[i][p] for i in rows])
         if batched_refinement:
-            x, gx = _golden_peaks(growth_rows, grid[j - 1], grid[j + 1], rows, xtol, evals)
+            x, gx = _golden_peaks(growth_rows, grid[rows, j - 1], grid[rows, j + 1], rows, xtol, evals)
         else:
-            x, gx = np.array([_brent_peak(growth_rows, i, grid[jj - 1], grid[jj + 1], xtol, evals)
+            x, gx = np.array([_brent_peak(growth_rows, i, grid[i, jj - 1], grid[i, jj + 1], xtol, evals)
                               for i, jj in zip(rows, j)]).reshape(-1, 2).T
             x = np.where(gx > 0, x, np.nan)
         hit = np.isfinite(x)
         r = rows[hit]
-        lo_b[r], hi_b[r], g_lo[r], g_hi[r] = grid[j[hit] - 1], x[hit], g[r, j[hit] - 1], gx[hit]
+        lo_b[r], hi_b[r], g_lo[r], g_hi[r] = grid[r, j[hit] - 1], x[hit], g[r, j[hit] - 1], gx[hit]
         open_[r] = False
     todo = np.flatnonzero(np.isnan(speed) & np.isfinite(lo_b))
     if todo.size:

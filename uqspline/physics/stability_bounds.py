@@ -102,7 +102,7 @@ def first_needed_points(evaluator, grid: np.ndarray) -> tuple[np.ndarray, np.nda
     index of the first grid point at or above Ω_c (0 where the supercritical bound does not
     apply), and whether no circulatory force acts at any grid point (then every grid point is
     provably stable)."""
-    S, G = len(evaluator.ops), grid.size
+    S, G = len(evaluator.ops), grid.shape[-1]
     none = np.zeros(S, dtype=int), np.zeros(S, dtype=bool)
     if evaluator.model.form.omega_reference == "whirl" or G == 0:
         return none
@@ -114,11 +114,15 @@ def first_needed_points(evaluator, grid: np.ndarray) -> tuple[np.ndarray, np.nda
     if not all(b.dissipative for b in bounds):
         return none
     ops = evaluator.ops
-    cl, ca, _, _ = evaluator.coefficients(grid, evaluator.first_critical_speed_rad_s)
+    cl, ca, _, _ = evaluator.coefficients(grid, evaluator._reference(None))
     sample_ok = ((ops.cross_coupling_N_per_m == 0).all(axis=1) & (ops.sfd_damping_N_s_per_m >= 0)
                  & (cl >= 0).all(axis=(1, 2)) & (ca >= 0).all(axis=(1, 2)))
-    omega_c = min(b.supercritical_speed_rad_s for b in bounds)
-    first = np.where(sample_ok, int(np.searchsorted(grid, omega_c, side="left")), 0)
+    if evaluator.structure is None:
+        omega_c = min(b.supercritical_speed_rad_s for b in bounds)
+        first = np.where(sample_ok, int(np.searchsorted(grid, omega_c, side="left")), 0)
+    else:  # each structure's own Ω_c and grid
+        omega_c = evaluator.structure.supercritical_speed_rad_s
+        first = np.where(sample_ok, (np.broadcast_to(grid, (S, grid.shape[-1])) < omega_c[:, None]).sum(axis=1), 0)
     no_circulation = (sample_ok & (cl == 0).all(axis=(1, 2)) & (ca == 0).all(axis=(1, 2))
                       & (not any(b.has_rotating for b in bounds)))
     return first, no_circulation

@@ -30,11 +30,15 @@ __all__ = ["MAX_STATE_NORM", "StateBasis", "UntrustedEigenvalues", "checked_eig"
            "real_hysteretic", "term_coefficients", "whirl_signed"]
 
 
-def term_coefficients(speed, cl, ca, c_sfd, q) -> np.ndarray:
+def term_coefficients(speed, cl, ca, c_sfd, q, dk=None) -> np.ndarray:
     """Coefficients of :meth:`RotorMatrices.speed_terms` for rows of (Ω (N,), CL (N, nc),
-    CA (N, nc), c_sfd (N,), q (N, nq)): shape (N, n_terms)."""
+    CA (N, nc), c_sfd (N,), q (N, nq)), then the stiffness changes ``dk`` (N, nk) of a
+    :class:`StateBasis` with stiffness terms: shape (N, n_terms)."""
     speed = np.asarray(speed, dtype=float)[:, None]
-    return np.concatenate([speed, cl, ca, speed * cl, speed * ca, np.asarray(c_sfd, dtype=float)[:, None], q], axis=1)
+    cols = [speed, cl, ca, speed * cl, speed * ca, np.asarray(c_sfd, dtype=float)[:, None], q]
+    if dk is not None and np.shape(dk)[-1]:
+        cols.append(np.asarray(dk, dtype=float))
+    return np.concatenate(cols, axis=1)
 
 
 def support_coefficients(support_terms, speed) -> np.ndarray:
@@ -55,7 +59,9 @@ def support_coefficients(support_terms, speed) -> np.ndarray:
 class StateBasis:
     """The state matrix D of Eq. 58 as D0 + Σ_t coefficient_t · D_t over the terms of
     :meth:`RotorMatrices.speed_terms` (and the tabulated support terms, whose coefficients are
-    interpolated at each row's speed), built once per set of matrices."""
+    interpolated at each row's speed), built once per set of matrices. ``stiffness`` terms (unit
+    stiffness projectors, K part only) take per-row stiffness changes: the structural samples that
+    share one reduced basis (:mod:`uqspline.physics.structures`)."""
 
     constant: np.ndarray  # (2n, 2n)
     terms: np.ndarray  # (n_terms, 2n, 2n)
@@ -66,13 +72,14 @@ class StateBasis:
     hysteretic_backward: np.ndarray | None = None  # real formulation: the +iηK_e term of the backward part
 
     @classmethod
-    def from_matrices(cls, m, damper: np.ndarray | None = None,
-                      cross: tuple[np.ndarray, ...] | None = None) -> "StateBasis":
+    def from_matrices(cls, m, damper: np.ndarray | None = None, cross: tuple[np.ndarray, ...] | None = None,
+                      stiffness: tuple[np.ndarray, ...] = ()) -> "StateBasis":
         """The basis of :class:`uqspline.physics.rotor.RotorMatrices` ``m`` with the unit SFD
-        projector ``damper`` and the unit cross-coupling projectors ``cross``."""
+        projector ``damper``, the unit cross-coupling projectors ``cross`` and the unit stiffness
+        projectors ``stiffness``."""
         n = m.n
         minv = np.linalg.inv(m.mass)
-        parts = m.speed_terms(damper, cross)
+        parts = m.speed_terms(damper, cross) + [(np.zeros((n, n)), P) for P in stiffness]
         tabulated = tuple(t for t in m.support_terms if t.support.tabulated)
         fixed = [t for t in m.support_terms if not t.support.tabulated]
         complex_ = any(np.iscomplexobj(a) for pair in parts for a in pair) or any(
@@ -98,11 +105,11 @@ class StateBasis:
         plane = m.mass[: n // 2, : n // 2] if m.real else None
         return cls(const, np.array([block(c, k) for c, k in parts]), hyst, tabulated, sup, plane, hyst_b)
 
-    def state_matrices(self, speed, cl, ca, c_sfd, q, hysteretic_sign: float = 0.0) -> np.ndarray:
-        """D for rows of (speed (N,), CL (N, nc), CA (N, nc), c_sfd (N,), q (N, nq)); the
-        hysteretic term enters with ``hysteretic_sign`` = sgn(ω − Ω) (see the module docstring
-        of :mod:`uqspline.physics.rotor`)."""
-        D = self.constant + np.einsum("nt,tij->nij", term_coefficients(speed, cl, ca, c_sfd, q), self.terms)
+    def state_matrices(self, speed, cl, ca, c_sfd, q, hysteretic_sign: float = 0.0, dk=None) -> np.ndarray:
+        """D for rows of (speed (N,), CL (N, nc), CA (N, nc), c_sfd (N,), q (N, nq), stiffness
+        changes dk (N, nk)); the hysteretic term enters with ``hysteretic_sign`` = sgn(ω − Ω)
+        (see the module docstring of :mod:`uqspline.physics.rotor`)."""
+        D = self.constant + np.einsum("nt,tij->nij", term_coefficients(speed, cl, ca, c_sfd, q, dk), self.terms)
         if self.support_matrices is not None:
             D = D + np.einsum("nt,tij->nij", support_coefficients(self.support_terms, speed), self.support_matrices)
         if self.hysteretic is not None and hysteretic_sign:
@@ -111,7 +118,7 @@ class StateBasis:
                 D = D + self.hysteretic_backward
         return D
 
-    def eigenvalues(self, speed, cl, ca, c_sfd, q, signed: bool = True) -> np.ndarray:
+    def eigenvalues(self, speed, cl, ca, c_sfd, q, signed: bool = True, dk=None) -> np.ndarray:
         """Eigenvalues of D for each row, (N, 2n), whirl-signed (the module docstring; NaN where
         the real formulation's conjugate twin of a mode stood) — or (N, 4n) padded with NaN when
         the rotor has hysteretic damping: the eigenvalues of sgn = +1 with Im λ > Ω and of
@@ -119,37 +126,37 @@ class StateBasis:
         representatives with Im λ ≥ 0, :func:`real_hysteretic`, then signed by their orbit).
         ``signed`` False: in real coordinates, the representatives unsigned (no eigenvectors)."""
         if self.plane_mass is not None and not signed:
-            return self._unsigned(speed, cl, ca, c_sfd, q)
+            return self._unsigned(speed, cl, ca, c_sfd, q, dk)
         if self.plane_mass is not None and self.hysteretic is None:
-            D = self.state_matrices(speed, cl, ca, c_sfd, q)
+            D = self.state_matrices(speed, cl, ca, c_sfd, q, dk=dk)
             lam, vec = checked_eig(D, speed)
             return whirl_signed(lam, vec, self.plane_mass)
         if self.plane_mass is not None:
             s = np.asarray(speed, dtype=float)[:, None]
             out = []
             for sign in (+1.0, -1.0):
-                lam, vec = checked_eig(self.state_matrices(speed, cl, ca, c_sfd, q, sign), speed)
+                lam, vec = checked_eig(self.state_matrices(speed, cl, ca, c_sfd, q, sign, dk), speed)
                 keep = lam.imag > s if sign > 0 else (lam.imag >= 0) & (lam.imag <= s)
                 signed = np.where(forward_share(vec, self.plane_mass) >= 0.5, lam, lam.conj())
                 out.append(np.where(keep, signed, np.nan + 0j))
             return np.concatenate(out, axis=1)
         if self.hysteretic is None:
-            return checked_eigvals(self.state_matrices(speed, cl, ca, c_sfd, q), speed)
+            return checked_eigvals(self.state_matrices(speed, cl, ca, c_sfd, q, dk=dk), speed)
         speed = np.asarray(speed, dtype=float)
-        up = checked_eigvals(self.state_matrices(speed, cl, ca, c_sfd, q, +1.0), speed)
-        down = checked_eigvals(self.state_matrices(speed, cl, ca, c_sfd, q, -1.0), speed)
+        up = checked_eigvals(self.state_matrices(speed, cl, ca, c_sfd, q, +1.0, dk), speed)
+        down = checked_eigvals(self.state_matrices(speed, cl, ca, c_sfd, q, -1.0, dk), speed)
         s = speed[:, None]
         return np.concatenate([np.where(up.imag > s, up, np.nan), np.where(down.imag <= s, down, np.nan)], axis=1)
 
 
-    def _unsigned(self, speed, cl, ca, c_sfd, q) -> np.ndarray:
+    def _unsigned(self, speed, cl, ca, c_sfd, q, dk=None) -> np.ndarray:
         """Real formulation, one eigenvalue per mode with Im λ ≥ 0, direction not resolved."""
         if self.hysteretic is None:
-            lam = checked_eigvals(self.state_matrices(speed, cl, ca, c_sfd, q), speed)
+            lam = checked_eigvals(self.state_matrices(speed, cl, ca, c_sfd, q, dk=dk), speed)
             return np.where(lam.imag >= 0, lam, np.nan + 0j)
         s = np.asarray(speed, dtype=float)[:, None]
-        up = checked_eigvals(self.state_matrices(speed, cl, ca, c_sfd, q, +1.0), speed)
-        down = checked_eigvals(self.state_matrices(speed, cl, ca, c_sfd, q, -1.0), speed)
+        up = checked_eigvals(self.state_matrices(speed, cl, ca, c_sfd, q, +1.0, dk), speed)
+        down = checked_eigvals(self.state_matrices(speed, cl, ca, c_sfd, q, -1.0, dk), speed)
         return np.concatenate([np.where(up.imag > s, up, np.nan), np.where((down.imag >= 0) & (down.imag <= s), down, np.nan)],
                               axis=1)
 

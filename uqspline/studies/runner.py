@@ -51,7 +51,7 @@ MODEL_MODULES = ("uqspline.forward", "uqspline.rig", "uqspline.physics.model", "
                  "uqspline.physics.stability_bounds", "uqspline.physics.reduction", "uqspline.physics.tooth",
                  "uqspline.physics.assembly", "uqspline.physics.spline_geometry", "uqspline.physics.arrays",
                  "uqspline.physics.oil", "uqspline.physics.lubrication", "uqspline.physics.state_space",
-                 "uqspline.physics.supports", "uqspline.physics.threshold_search")
+                 "uqspline.physics.supports", "uqspline.physics.threshold_search", "uqspline.physics.structures")
 
 
 @dataclass(frozen=True)
