@@ -452,13 +452,13 @@ class StabilityResult:
 def _x0_implied(evaluator: StabilityEvaluator, speeds: np.ndarray):
     """Implied relative eccentricity and X0 amplitude (S, nc) at one speed per sample."""
     model, ops = evaluator.model, evaluator.ops
-    wn = evaluator.first_critical_speed_rad_s if evaluator.structure is None else evaluator.critical_speeds_rad_s()
+    per_row = evaluator.structure is not None  # per-sample couplings: every argument a column (S, 1)
+    col = (lambda a: np.asarray(a)[:, None]) if per_row else (lambda a: a)  # noqa: E731
+    wn = evaluator.critical_speeds_rad_s() if per_row else evaluator.first_critical_speed_rad_s
     ecc, amp = [], []
     for k in range(len(model.couplings)):
-        c = evaluator.coupling(k)
-        e, x0 = x0_implied_state(c, model.form, ops.mu, ops.torque_Nm, speeds if evaluator.structure is None
-                                 else speeds[:, None], wn if evaluator.structure is None else wn[:, None])
-        if evaluator.structure is not None:
+        e, x0 = x0_implied_state(evaluator.coupling(k), model.form, col(ops.mu), col(ops.torque_Nm), col(speeds), col(wn))
+        if per_row:
             e, x0 = np.asarray(e)[:, 0], np.asarray(x0)[:, 0]
         ecc.append(e)
         amp.append(x0)
