@@ -98,14 +98,18 @@ def test_rows_do_not_depend_on_the_batch_they_are_solved_in(rig, shared_calls):
     pd.testing.assert_frame_equal(whole, parts, check_exact=True)
 
 
-def test_a_box_the_basis_does_not_hold_is_solved_structure_by_structure(rig, shared_calls):
-    """b1 from 2 % to 50 times its value: the nominal basis misses the corners' modes, so the
-    samples are solved with their own bases, exactly as with ``shared_basis=False``."""
-    samples = structural_samples(rig, 4, seed=4)
-    samples["bearings.b1.stiffness_N_per_m"] = rig.data["bearings"]["b1"]["stiffness_N_per_m"] * np.array([0.02, 1, 5, 50])
+def test_a_sample_whose_box_the_basis_does_not_hold_is_solved_with_its_own_basis(rig, shared_calls):
+    """b1 at 1 % of its value: the nominal basis misses the modes of that box of octaves, so that
+    sample is solved with its own basis, exactly as with ``shared_basis=False``, and the sample
+    beside it on the shared basis; each row is what it would be alone."""
+    samples = structural_samples(rig, 2, seed=4)
+    samples["bearings.b1.stiffness_N_per_m"] = rig.data["bearings"]["b1"]["stiffness_N_per_m"] * np.array([0.01, 1.1])
     out = uqspline.forward(rig, samples)
-    assert shared_calls == []
-    pd.testing.assert_frame_equal(out, uqspline.forward(rig, samples, shared_basis=False), check_exact=True)
+    assert shared_calls == [1]
+    pd.testing.assert_frame_equal(out.iloc[[0]], uqspline.forward(rig, samples.iloc[[0]], shared_basis=False),
+                                  check_exact=True)
+    alone = pd.concat([uqspline.forward(rig, samples.iloc[[0]]), uqspline.forward(rig, samples.iloc[[1]])])
+    pd.testing.assert_frame_equal(out, alone, check_exact=True)
 
 
 def test_a_refused_structural_value_fails_its_sample_alone(rig, shared_calls):

@@ -385,25 +385,45 @@ def _shared_samples(rig, model, frame, pmap, structural, fast, bearings, tooth_c
     return ok_idx, ops, couplings, stiffness
 
 
-def _basis_holds_at_corners(rig, model, basis, n_modes, values, pmap, tooth_cache) -> bool:
-    """The shared basis (of ``n_modes`` Ritz modes) within the rig's reduction tolerance at every
-    corner of the box of the structural ``values``: against the corner's own basis of twice as
-    many modes, or its full model once that basis would reach half the full model's size (the
-    reference of :func:`uqspline.physics.model.prepare_systems`; :func:`uqspline.physics.model.reduction_error`)."""
+def _holds_at(rig, model, basis, n_modes, corner: Mapping[str, float], pmap, tooth_cache) -> bool:
+    """The shared basis (of ``n_modes`` Ritz modes) within the rig's reduction tolerance at the
+    structure ``corner`` (structural column -> value): against that structure's own basis of
+    twice as many modes, or its full model once that basis would reach half the full model's
+    size (the reference of :func:`uqspline.physics.model.prepare_systems`;
+    :func:`uqspline.physics.model.reduction_error`)."""
     from uqspline.physics.model import _prepare_all, reduction_error
-    from uqspline.physics.structures import corner_values
 
-    vs_full = 4 * n_modes >= model.rotor.n_dof
-    for corner in corner_values(values):
-        try:
-            m_c = build_model(_structural_rig(rig, corner, pmap), tooth_cache)
-            reference = None if vs_full else _prepare_all(m_c, True, 2 * n_modes)
-            error = reduction_error(m_c, _shared_system(m_c, basis)[0], reference)
-        except Exception:  # noqa: BLE001 - a corner that cannot be solved: structure by structure
-            return False
-        if not error <= model.reduction_tolerance:
-            return False
-    return True
+    try:
+        m_c = build_model(_structural_rig(rig, corner, pmap), tooth_cache)
+        reference = None if 4 * n_modes >= model.rotor.n_dof else _prepare_all(m_c, True, 2 * n_modes)
+        error = reduction_error(m_c, _shared_system(m_c, basis)[0], reference)
+    except Exception:  # noqa: BLE001 - a structure that cannot be solved: the samples go structure by structure
+        return False
+    return bool(error <= model.reduction_tolerance)
+
+
+def _sharing(rig, model, system, frame, ok_idx, structural, pmap, tooth_cache) -> np.ndarray:
+    """Which of the samples ``ok_idx`` share the basis: those whose box of octaves
+    (:func:`uqspline.physics.structures.octave`) has the basis hold at every corner (each corner
+    solved once per call)."""
+    from uqspline.physics.structures import octave, octave_corners
+
+    nominal = [float(rig.get(pmap.paths[c][0])) for c in structural]
+    # A corner is a numerical probe, not an input: it may lie beyond the plausible magnitudes.
+    probe = Rig({**rig.data, "rig": {**rig.data.get("rig", {}), "plausibility_checks": False}}, rig.path)
+    verdict: dict[tuple[float, ...], bool] = {}
+    out = np.zeros(len(ok_idx), dtype=bool)
+    for n, i in enumerate(ok_idx):
+        box = [octave(float(frame[c].iloc[i]), v0) for c, v0 in zip(structural, nominal)]
+        if any(j is None for j in box):
+            continue
+        corners = octave_corners(box, nominal)
+        for corner in corners:
+            if corner not in verdict:
+                verdict[corner] = _holds_at(probe, model, system.reduced.transform, system.check.n_modes,
+                                            dict(zip(structural, corner)), pmap, tooth_cache)
+        out[n] = all(verdict[corner] for corner in corners)
+    return out
 
 
 def _analyze_shared(model, systems, batch, ops, check, shortcuts) -> list[dict]:
@@ -436,37 +456,35 @@ def _analyze_shared(model, systems, batch, ops, check, shortcuts) -> list[dict]:
 
 
 def _evaluate_shared(rig: Rig, frame: pd.DataFrame, pmap: ParameterMap, structural: list[str], fast: list[str],
-                     shortcuts, tooth_cache: dict) -> list[dict] | None:
+                     shortcuts, tooth_cache: dict, rows: list) -> np.ndarray:
     """Structural samples that change only support stiffness and spline face widths, solved as one
-    batch on the nominal structure's checked reduced basis (:mod:`uqspline.physics.structures`),
-    once that basis holds at the corners of the samples' box; None when the rig, the samples or
-    the corners do not allow it (the caller then solves structure by structure)."""
+    batch on the nominal structure's checked reduced basis (:mod:`uqspline.physics.structures`)
+    where the basis holds at the corners of the sample's box of octaves. Fills ``rows`` for them
+    (and for samples refused), and returns the positions of the samples left to solve structure
+    by structure (every one when the rig or the fields do not allow a shared basis)."""
     from uqspline.physics.structures import stiffness_projectors, structure_batch
 
+    everything = np.arange(len(frame))
     nominal = _shared_nominal(rig, pmap, structural, tooth_cache)
     if nominal is None:
-        return None
+        return everything
     model, system, bearings = nominal
-    basis = system.reduced.transform
-    rows: list[dict | None] = [None] * len(frame)
     ok_idx, ops, couplings, stiffness = _shared_samples(rig, model, frame, pmap, structural, fast, bearings,
                                                         tooth_cache, rows)
     if not ok_idx:
-        return rows
-    values = {c: frame[c].to_numpy()[ok_idx] for c in structural}
-    if not _basis_holds_at_corners(rig, model, basis, system.check.n_modes, values, pmap, tooth_cache):
-        return None
-    systems, stiff = _shared_system(model, basis, stiffness_projectors(model, bearings))
+        return everything[[r is None for r in rows]]
+    share = _sharing(rig, model, system, frame, ok_idx, structural, pmap, tooth_cache)
+    systems, stiff = _shared_system(model, system.reduced.transform, stiffness_projectors(model, bearings))
     batch = structure_batch(model, next(iter(systems.values())).reduced, stiff, bearings, stiffness, couplings)
     definite = batch.supercritical_speed_rad_s > 0
-    for j in np.flatnonzero(~definite):
+    for j in np.flatnonzero(share & ~definite):
         rows[ok_idx[j]] = _failed_row(model.couplings, "the sample's stiffness matrix is not positive definite")
-    keep = np.flatnonzero(definite)
+    keep = np.flatnonzero(share & definite)
     if keep.size:
         done = _analyze_shared(model, systems, batch.take(keep), [ops[j] for j in keep], system.check, shortcuts)
         for j, row in zip(keep, done):
             rows[ok_idx[j]] = row
-    return rows
+    return everything[[r is None for r in rows]]
 
 
 @single_blas_thread
@@ -508,14 +526,12 @@ def forward(rig: Rig | str, samples: pd.DataFrame, operating_speed_rpm: float | 
     rows: list[dict | None] = [None] * len(samples)
     frame = samples.reset_index(drop=True)
     tooth_cache: dict = {}  # tooth-pair stiffness per geometry, for this call's structures
+    todo = np.arange(len(frame))
     if structural and reduced and shared_basis:
-        shared = _evaluate_shared(rig, frame, pmap, structural, fast, shortcuts, tooth_cache)
-        if shared is not None:
-            model = build_model(rig, tooth_cache)
-            out = pd.DataFrame(shared, columns=_output_columns(model.couplings), index=samples.index)
-            return out.astype({"censored": bool, "locked": bool, "sfd_flooded": bool, "evaluations": int,
-                               "status": str, "message": str})
-    groups = frame.groupby(structural, sort=False, dropna=False).indices if structural else {(): np.arange(len(frame))}
+        todo = _evaluate_shared(rig, frame, pmap, structural, fast, shortcuts, tooth_cache, rows)
+    rest = frame.iloc[todo]
+    groups = ({k: todo[v] for k, v in rest.groupby(structural, sort=False, dropna=False).indices.items()}
+              if structural else {(): todo})
     columns = None
     sibling_modes = None  # the basis size that converged for this call's first structure
     for key, positions in groups.items():

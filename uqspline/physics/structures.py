@@ -8,8 +8,10 @@ and the couplings' friction parameters (Eqs. 26, 31, 71) change with the face wi
 samples are solved together, as one batch, on the nominal structure's reduced basis: the reduced
 stiffness of a sample is K_r,0 + Σ_j Δk_j Bᵀ P_j B, each sample has its own first critical speed
 (the synchronous critical speed of Theorem 2, ``docs/evaluation.md``) and its own coupling
-parameters. :func:`corner_structures` gives the structures at which ``forward`` checks that basis
-(the box of the batch's structural values), against the full model.
+parameters. A sample shares the basis when the basis holds at every corner of its box of octaves
+(:func:`octave`, :func:`octave_corners`: each structural value between the nominal value times
+two consecutive powers of two), so that whether it does depends on the sample alone, never on
+the others of its batch.
 """
 from __future__ import annotations
 
@@ -24,7 +26,8 @@ import scipy.linalg
 from uqspline.physics.rotor import lateral_dof
 from uqspline.physics.spline import SplineCoupling
 
-__all__ = ["SHARED_FIELDS", "StructureBatch", "corner_values", "shared_field", "stiffness_projectors", "structure_batch"]
+__all__ = ["SHARED_FIELDS", "StructureBatch", "octave", "octave_corners", "shared_field", "stiffness_projectors",
+           "structure_batch"]
 
 #: The structural fields a shared basis takes: (table, field) of a dotted path ``table.<name>.field``.
 SHARED_FIELDS = (("bearings", "stiffness_N_per_m"), ("couplings", "face_width_m"))
@@ -134,9 +137,23 @@ def structure_batch(model, reduced, projectors_reduced: Sequence[np.ndarray], be
                                                           omega_c * (1 - 1e-9), 0.0))
 
 
-def corner_values(values: Mapping[str, np.ndarray]) -> list[dict[str, float]]:
-    """The corners of the box of the structural values (every combination of each column's
-    smallest and largest value)."""
-    names = list(values)
-    ends = [sorted({float(np.min(values[n])), float(np.max(values[n]))}) for n in names]
-    return [dict(zip(names, combo)) for combo in itertools.product(*ends)]
+def octave(value: float, nominal: float) -> int | None:
+    """The octave j of a structural value relative to its nominal value, v0·2^j ≤ v < v0·2^(j+1)
+    (None unless both are positive and finite): a sample shares the basis when the basis holds
+    at every corner of its box of octaves, a box that depends on the sample alone."""
+    if not (np.isfinite(value) and np.isfinite(nominal) and value > 0 and nominal > 0):
+        return None
+    j = int(np.floor(np.log2(value / nominal)))
+    # log2 rounding at an octave's edge: settle j by the exact comparison
+    if np.ldexp(nominal, j) > value:
+        j -= 1
+    elif np.ldexp(nominal, j + 1) <= value:
+        j += 1
+    return j
+
+
+def octave_corners(box: Sequence[int], nominal: Sequence[float]) -> list[tuple[float, ...]]:
+    """The corners of a box of octaves (one octave j per field): every combination of v0·2^j and
+    v0·2^(j+1), exact (powers of two)."""
+    return [tuple(float(np.ldexp(v0, j + d)) for v0, j, d in zip(nominal, box, ends))
+            for ends in itertools.product((0, 1), repeat=len(box))]
