@@ -1,7 +1,42 @@
-"""Shared fixtures."""
+"""Shared fixtures, and the test processes' settings of PyTensor and BLAS."""
 import os
 
+import numpy  # noqa: F401  (loads NumPy's OpenBLAS, so that the thread limit below reaches it)
 import pytest
+import scipy.linalg  # noqa: F401  (loads SciPy's own OpenBLAS, likewise)
+
+# PyTensor stores, on every graph node it creates, the source lines of the code that created it
+# (shown only in its error messages). Reading those lines is a quarter of the time the
+# calibration models take to build and compile; with a limit of 0 nothing is recorded. Set
+# before PyTensor is imported (here and in the worker processes the tests start); a value
+# given in PYTENSOR_FLAGS comes later and wins.
+os.environ["PYTENSOR_FLAGS"] = ",".join(f for f in ("traceback__limit=0", os.environ.get("PYTENSOR_FLAGS")) if f)
+
+
+def _one_blas_thread() -> None:
+    """One BLAS/OpenMP thread in this test process (a runtime limit, no environment variable).
+
+    The suite runs one pytest worker per core; OpenBLAS's default of one thread per core in
+    each of them oversubscribes the cores, and its spinning threads then make the batched
+    eigenvalue problems several times slower. Processes the tests start (executor workers,
+    the command line) begin with the library defaults: the limit is not inherited, so the
+    executors' own one-thread limit is still what the executor tests see.
+    """
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:
+        return
+    threadpool_limits(limits=1)
+
+
+_one_blas_thread()
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_runtest_setup(item):
+    """Extends the limit to BLAS/OpenMP libraries loaded since."""
+    _one_blas_thread()
+
 
 CHROMIUM = "/usr/bin/chromium"
 CHROMEDRIVER = "/usr/bin/chromedriver"

@@ -3,6 +3,7 @@ version, a summary.json beside the report, and a bug that says it is one."""
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -15,6 +16,9 @@ from uqspline import __version__, cli
 ROOT = Path(__file__).resolve().parents[1]
 RIG = ROOT / "data" / "rigs" / "dai2023.toml"
 UQSPLINE = [sys.executable, "-c", "import sys; from uqspline.cli import main; sys.exit(main())"]
+# The command runs its serial risk study in this one process, beside the other pytest worker:
+# one BLAS thread, so that OpenBLAS's threads do not oversubscribe the cores.
+ONE_BLAS_THREAD = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
 
 
 def _small_risk_study(folder: Path) -> Path:
@@ -38,7 +42,8 @@ def test_stage_lines_reach_a_file_when_the_output_is_not_a_terminal(tmp_path):
     study = _small_risk_study(tmp_path)
     log = tmp_path / "log.txt"
     with open(log, "w") as handle:
-        done = subprocess.run([*UQSPLINE, "report", str(study)], stdout=handle, stderr=subprocess.STDOUT)
+        done = subprocess.run([*UQSPLINE, "report", str(study)], stdout=handle, stderr=subprocess.STDOUT,
+                              env=ONE_BLAS_THREAD)
     text = log.read_text()
     assert done.returncode == 0, text
     for n in (1, 2, 3, 4):
@@ -52,7 +57,8 @@ def test_stage_lines_reach_a_file_when_the_output_is_not_a_terminal(tmp_path):
 
 def test_quiet_keeps_only_the_result_line(tmp_path):
     study = _small_risk_study(tmp_path)
-    done = subprocess.run([*UQSPLINE, "report", str(study), "--quiet"], capture_output=True, text=True)
+    done = subprocess.run([*UQSPLINE, "report", str(study), "--quiet"], capture_output=True, text=True,
+                          env=ONE_BLAS_THREAD)
     assert done.returncode == 0, done.stderr
     assert "stage " not in done.stderr and done.stdout.count("\n") == 1
 

@@ -97,7 +97,8 @@ def test_process_workers_run_chunks_with_one_blas_thread_without_fork():
 
     report = pd.concat([threads[index] for index in sorted(threads)])
     assert set(report["omp_num_threads"]) == {"1"}
-    assert set(report["max_pool_threads"]) == {1.0}  # the parent's OpenBLAS here runs 2
+    assert set(report["max_pool_threads"]) == {1.0}  # a fresh process's OpenBLAS here runs 2 (the
+    # one-thread limit of the test process, conftest.py, is not inherited)
     assert sorted(toy) == list(range(8))
     expected = toy_model(design.iloc[:5])
     pd.testing.assert_frame_equal(toy[0], expected, check_exact=True)

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import pytest
 
 import uqspline
 from uqspline.physics import tooth
@@ -17,12 +18,17 @@ RIG = Path(__file__).parents[1] / "data" / "rigs" / "dai2023.toml"
 COLUMNS = ["bearings.b1.stiffness_N_per_m", "couplings.output_end.face_width_m"]
 
 
-def test_structural_samples_match_the_rig_rebuilt_with_overrides():
+@pytest.mark.parametrize("shared_basis", [False, True])
+def test_structural_samples_match_the_rig_rebuilt_with_overrides(shared_basis):
+    """Structure by structure, each sample is the rebuilt rig to rounding; on the shared basis
+    (the nominal structure's, ``docs/evaluation.md``) to the reduction's accuracy."""
     rig = load_rig(RIG)
     b1 = rig.data["bearings"]["b1"]["stiffness_N_per_m"]
     samples = pd.DataFrame({COLUMNS[0]: [0.8 * b1, 1.1 * b1, 1.1 * b1], COLUMNS[1]: [0.012, 0.015, 0.0169],
                             "mu": [0.2, 0.3, 0.1]})
-    out = uqspline.forward(rig, samples)
+    out = uqspline.forward(rig, samples, shared_basis=shared_basis)
+    atol = ({"threshold_speed_rpm": 0.1, "first_critical_speed_rpm": 0.01, "stability_margin": 1e-5} if shared_basis
+            else {"threshold_speed_rpm": 0.1, "first_critical_speed_rpm": 1e-9, "stability_margin": 1e-9})
     for i, row in samples.iterrows():
         rebuilt = rig.with_overrides({c: float(row[c]) for c in COLUMNS})
         ref = uqspline.forward(rebuilt, pd.DataFrame({"mu": [row["mu"]]}))
@@ -31,7 +37,7 @@ def test_structural_samples_match_the_rig_rebuilt_with_overrides():
             if isinstance(a, str):
                 assert a == b
             else:
-                np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-9 if col != "threshold_speed_rpm" else 0.1)
+                np.testing.assert_allclose(a, b, rtol=0 if shared_basis else 1e-9, atol=atol[col])
 
 
 def test_a_bad_structural_value_fails_its_rows_naming_the_field():

@@ -66,10 +66,19 @@ def assert_same_as_exhaustive(rig, samples, **kw):
     return fast, slow
 
 
-@pytest.mark.parametrize("name", ["dai2023", "jeffcott_internal_damping", "overhung_rotor", "turboshaft_two_splines"])
-def test_shortcuts_agree_with_the_exhaustive_search_on_every_example_rig(name):
+# The turboshaft runs its full-order model with hysteretic shaft damping: no theorem applies
+# (test_hysteretic_shaft_damping_disables_the_theorems) and every random sample is stable in the
+# range, so six samples check what 24 do; the 24-sample case is slow.
+@pytest.mark.parametrize("name, n", [
+    pytest.param("dai2023", 24, id="dai2023"),
+    pytest.param("jeffcott_internal_damping", 24, id="jeffcott_internal_damping"),
+    pytest.param("overhung_rotor", 24, id="overhung_rotor"),
+    pytest.param("turboshaft_two_splines", 6, id="turboshaft_two_splines"),
+    pytest.param("turboshaft_two_splines", 24, id="turboshaft_two_splines-24_samples", marks=pytest.mark.slow),
+])
+def test_shortcuts_agree_with_the_exhaustive_search_on_every_example_rig(name, n):
     rig = load_rig(RIGS / f"{name}.toml")
-    samples = random_samples(rig, 24, seed=11)
+    samples = random_samples(rig, n, seed=11)
     if samples.empty:  # nothing but structure to vary: the first bearing's stiffness
         name_b, bearing = next(iter(rig.data["bearings"].items()))
         k = bearing["stiffness_N_per_m"] * np.linspace(0.2, 1.0, 4)
