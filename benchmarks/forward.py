@@ -1,7 +1,7 @@
 """Benchmark of the forward function (prints figures; asserts nothing).
 
-    python benchmarks/forward.py            # 300 operating points x 3 rounds, 40 structural, 200 Sobol' rows
-    python benchmarks/forward.py --quick    # 100 x 2, 16, 60
+    python benchmarks/forward.py            # 300 operating points x 3 rounds, 100 structural, 800 Sobol' rows
+    python benchmarks/forward.py --quick    # 100 x 2, 50, 200
 
 Prints, with the machine's load average before and after (the machine is shared: compare only
 figures taken in the same run):
@@ -10,11 +10,13 @@ figures taken in the same run):
   switched off in turn — interleaved rounds, medians — and each shortcut's share of the gain;
 * the agreement of the fast search with the exhaustive one, and of the reduced model with the
   full-order model (same grid and tolerance, exhaustive), in r/min;
-* CPU ms per structural sample (b1 stiffness and output-end face width vary in every row);
+* CPU ms per structural sample (b1 stiffness and output-end face width vary in every row), on
+  the shared basis and structure by structure;
 * CPU ms per operating-point sample in complex coordinates, in real coordinates (the same rig
   forced) and with an anisotropic bearing (real coordinates needed), interleaved;
 * a 10^5-run Sobol' study of the ``studies/sensitivity.toml`` inputs on all cores, extrapolated
-  from a measured process-pool run of uniform samples of those inputs;
+  from a measured process-pool run of uniform samples of those inputs (wall time), and from the
+  CPU time of the same chunks in one process (what the wall time is with nothing else running);
 * the ROSS comparison of benchmarks/ross_comparison.py when ROSS is installed (bench extra).
 """
 from __future__ import annotations
@@ -132,31 +134,47 @@ def accuracy(uqspline, ThresholdShortcuts, rig, n: int) -> None:
 
 
 def structural(uqspline, ThresholdShortcuts, rig, n: int) -> None:
+    """One call of ``n`` samples (a study's chunk holds up to 100): on the shared basis (the
+    default), structure by structure, and exhaustive on the shared basis."""
     samples = structural_samples(rig, n)
-    calls = {"all shortcuts": functools.partial(uqspline.forward, rig),
-             "exhaustive": functools.partial(uqspline.forward, rig, shortcuts=ThresholdShortcuts(exhaustive=True))}
+    calls = {"shared basis (default)": functools.partial(uqspline.forward, rig),
+             "structure by structure": functools.partial(uqspline.forward, rig, shared_basis=False),
+             "shared basis, exhaustive": functools.partial(uqspline.forward, rig, shortcuts=ThresholdShortcuts(exhaustive=True))}
     t, outs = interleaved(calls, samples, 2)
-    print(f"structural samples: {n}, every row a new b1 stiffness and output-end face width (+ mu, T, clearance, SFD damping):")
+    print(f"structural samples: {n} in one call, every row a new b1 stiffness and output-end face width "
+          "(+ mu, T, clearance, SFD damping):")
     for k in calls:
         print(f"  {k:30s} {t[k] * 1e3:6.2f} ms per sample  ({outs[k]['status'].value_counts().to_dict()})")
+    same, worst = threshold_agreement(outs["structure by structure"], outs["shared basis (default)"])
+    print(f"  shared basis vs structure by structure: {t['structure by structure'] / t['shared basis (default)']:.1f}x; "
+          f"statuses equal {same:.1%}, thresholds differ by at most {worst:.4f} r/min")
 
 
 def sobol_extrapolation(uqspline, rig, n: int) -> None:
+    from uqspline.studies.evaluate import default_chunk_size
     from uqspline.studies.executors import make_executor
 
     samples = study_samples(n, seed=5)
     workers = os.cpu_count() or 1
+    size = default_chunk_size(100_000, workers)  # the chunk a 10^5-run study would use
     model = functools.partial(uqspline.forward, rig)
     with make_executor("processes", n_workers=workers) as ex:
         list(ex.map_chunks(model, [samples.iloc[:2]] * workers))  # start the workers before timing
-        chunks = [samples.iloc[i:i + 25] for i in range(0, n, 25)]
+        chunks = [samples.iloc[i:i + size] for i in range(0, n, size)]
         t = time.perf_counter()
         parts = dict(ex.map_chunks(model, chunks))
         wall = (time.perf_counter() - t) / n
     out = pd.concat([parts[i] for i in range(len(chunks))])
-    print(f"Sobol' study inputs ({', '.join(samples.columns)}): {n} uniform samples on {workers} worker processes:")
+    t = time.process_time()
+    for chunk in chunks:  # the same chunks in this process: CPU time, whatever else the machine runs
+        model(chunk)
+    cpu = (time.process_time() - t) / n
+    print(f"Sobol' study inputs ({', '.join(samples.columns)}): {n} uniform samples on {workers} worker processes, "
+          f"chunks of {size} (a 10^5-run study's):")
     print(f"  {wall * 1e3:.2f} ms wall per sample -> 10^5 runs in {wall * 1e5 / 60:.1f} min (extrapolated; "
           f"statuses {out['status'].value_counts().to_dict()})")
+    print(f"  {cpu * 1e3:.2f} ms CPU per sample in one process -> 10^5 runs on {workers} cores in "
+          f"{cpu * 1e5 / workers / 60:.1f} min of CPU each (the wall time on a machine with nothing else running)")
 
 
 def formulations(uqspline, rig, n: int, rounds: int) -> None:
@@ -190,7 +208,7 @@ def main(argv=None) -> int:
     p.add_argument("--quick", action="store_true")
     p.add_argument("--no-ross", action="store_true")
     args = p.parse_args(argv)
-    n_op, rounds, n_acc, n_struct, n_sobol = (100, 2, 16, 16, 60) if args.quick else (300, 3, 40, 40, 200)
+    n_op, rounds, n_acc, n_struct, n_sobol = (100, 2, 16, 50, 200) if args.quick else (300, 3, 40, 100, 800)
 
     from threadpoolctl import threadpool_limits
 

@@ -4,8 +4,9 @@
 
 Checks REV out in a temporary ``git worktree`` and times, alternately in fresh processes (one BLAS
 thread, CPU time), that version's ``forward`` and the working tree's on the same 300 random
-operating-point samples and 40 structural samples (b1 stiffness and output-end face width vary)
-of the reference rig; prints each run with the load average, then the medians and their ratios.
+operating-point samples and 100 structural samples (b1 stiffness and output-end face width vary;
+one call, as a study's chunk of 100) of the reference rig; prints each run with the load average,
+then the medians and their ratios.
 """
 from __future__ import annotations
 
@@ -30,7 +31,7 @@ rig = load_rig(os.environ["UQSPLINE_BENCH_RIG"])
 op = random_samples(300, 1)
 uqspline.forward(rig, op.iloc[:3])
 t = time.process_time(); out = uqspline.forward(rig, op); t_op = (time.process_time() - t) / len(op)
-st = structural_samples(rig, 40)
+st = structural_samples(rig, 100)
 t = time.process_time(); uqspline.forward(rig, st); t_st = (time.process_time() - t) / len(st)
 print(json.dumps({"op_ms": t_op * 1e3, "problems": float(out["evaluations"].mean()), "struct_ms": t_st * 1e3,
                   "model_dof": int(out["model_dof"].iloc[0]), "load": os.getloadavg()[0]}))
