@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -62,18 +61,14 @@ def main(argv=None) -> int:
     import uqspline
     from uqspline.physics import model as M
     from uqspline.physics.assembly import OperatingPoints
-    from uqspline.physics.reduction import ritz_basis
-    from uqspline.physics.rotor import Damper
 
     fwd = importlib.import_module("uqspline.forward")
     rig = uqspline.load_rig(ROOT / "data" / "rigs" / "dai2023.toml")
     print(f"{load_average()} at the start")
     nominal = M.build_model(rig)
-    check = next(iter(M.prepare_systems(nominal).values())).check
-    rotor = nominal.rotor
-    if nominal.sfd is not None:
-        rotor = replace(rotor, dampers=(Damper(nominal.sfd.node, 1.0, "sfd"),))
-    basis = ritz_basis(M.prepare(nominal, reduced=False).full, rotor, check.n_modes)
+    system = next(iter(M.prepare_systems(nominal).values()))
+    check = system.check
+    basis = system.reduced.transform  # the checked basis, in full coordinates (what forward shares)
     print(f"nominal structure: {check.n_modes} Ritz modes, {basis.shape[1]} coordinates of {basis.shape[0]}, "
           f"reduction error {check.max_relative_error:.2e} (tolerance {check.tolerance:.0e})")
 

@@ -132,8 +132,7 @@ def test_rigs_without_couplings_share_a_basis_over_a_support_stiffness(name, sha
     samples = pd.DataFrame({f"bearings.{bearing}.stiffness_N_per_m": table["stiffness_N_per_m"] * np.linspace(0.5, 1.0, 5)})
     shared = uqspline.forward(rig, samples)
     own = uqspline.forward(rig, samples, shared_basis=False)
-    if shared_calls:
-        assert shared_calls == [5]
+    assert shared_calls == [5]  # every sample on the shared basis
     assert_agree(shared, own, tol_rpm=build_model(rig).threshold_tolerance_rad_s / RPM)
 
 
