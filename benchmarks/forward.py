@@ -208,7 +208,7 @@ def main(argv=None) -> int:
     p.add_argument("--quick", action="store_true")
     p.add_argument("--no-ross", action="store_true")
     args = p.parse_args(argv)
-    n_op, rounds, n_acc, n_struct, n_sobol = (100, 2, 16, 50, 200) if args.quick else (300, 3, 40, 100, 800)
+    n_op, rounds, n_acc, n_struct, n_sobol = (100, 2, 16, 50, 400) if args.quick else (300, 3, 40, 100, 1600)
 
     from threadpoolctl import threadpool_limits
 

@@ -133,6 +133,46 @@ def test_sfd_gas_fraction_and_supply_pressure_follow_eqs_73_74(rig):
     assert c[2] / c[1] == pytest.approx(2 * (1 - beta) / (1 - beta0), rel=1e-9)
 
 
+def test_sfd_states_of_a_call_equal_each_sample_alone(rig):
+    """The SFD damping of a call is solved in one vectorised call: each row equals the sample
+    solved alone and the rig's SFD model at that sample's values (Eqs. 52, 73, 74)."""
+    from uqspline.physics.model import build_model
+
+    rng = np.random.default_rng(11)
+    samples = pd.DataFrame({"sfd_gas_fraction": rng.uniform(0.9, 1.0, 8), "sfd_supply_pressure_Pa": rng.uniform(0, 4e5, 8),
+                            "mu": rng.uniform(0.1, 0.4, 8)})
+    samples.loc[3, "sfd_supply_pressure_Pa"] = 0.0
+    whole = uqspline.forward(rig, samples)
+    alone = pd.concat([uqspline.forward(rig, samples.iloc[[i]]) for i in range(len(samples))])
+    pd.testing.assert_frame_equal(whole, alone)
+    sfd = build_model(rig).sfd
+    for (_, s), c, flooded in zip(samples.iterrows(), whole["sfd_damping_N_s_per_m"], whole["sfd_flooded"]):
+        assert c == float(sfd.damping(s["sfd_supply_pressure_Pa"], reference_gas_fraction=s["sfd_gas_fraction"]))
+        assert flooded == bool(sfd.flooded(s["sfd_supply_pressure_Pa"]))
+    assert whole["sfd_flooded"].any() and not whole["sfd_flooded"].all()
+
+
+def test_a_value_the_sfd_model_refuses_fails_its_sample_alone(rig, monkeypatch):
+    """A value the field checks pass but the SFD model refuses fails only its own sample, with the
+    SFD model's message: the vectorised call is retried sample by sample."""
+    from uqspline.physics.assembly import SFDModel
+
+    samples = pd.DataFrame({"sfd_gas_fraction": [0.99, 0.995, 0.999], "mu": [0.2, 0.2, 0.2]})
+    expected = uqspline.forward(rig, samples)
+    damping = SFDModel.damping
+
+    def refusing(self, supply=0.0, reference_gas_fraction=None, damping_N_s_per_m=None):
+        if np.any(np.asarray(reference_gas_fraction) == 0.995):
+            raise ValueError("reference_gas_fraction 0.995 refused by the test")
+        return damping(self, supply, reference_gas_fraction, damping_N_s_per_m)
+
+    monkeypatch.setattr(SFDModel, "damping", refusing)
+    out = uqspline.forward(rig, samples)
+    assert list(out["status"] == "failed") == [False, True, False]
+    assert out["message"].iloc[1] == "reference_gas_fraction 0.995 refused by the test"
+    pd.testing.assert_frame_equal(out.iloc[[0, 2]], expected.iloc[[0, 2]])
+
+
 def test_reduced_campbell_matches_full_order_low_modes(rig):
     """The Campbell diagram is drawn from the reduced model: its lowest whirl frequencies must
     equal the full-order model's."""

@@ -18,9 +18,10 @@ isotropic supports (``bearings.<name>.stiffness_N_per_m``) and the face width of
 (``couplings.<name>.face_width_m``) share them too, on a rig in complex coordinates whose
 couplings stay elastic when locked: their stiffness changes enter the nominal structure's checked
 reduced basis as per-sample terms, each with its own first critical speed and coupling
-parameters (:mod:`uqspline.physics.structures`), once that basis is within the rig's
-``reduction_tolerance`` at every corner of the samples' box (``shared_basis=False`` solves them
-one structure at a time instead). Other samples that change the structure (geometry, masses,
+parameters (:mod:`uqspline.physics.structures`), for each sample whose box of octaves (each
+structural value between the nominal value times two consecutive powers of two) has that basis
+within the rig's ``reduction_tolerance`` at every corner (``shared_basis=False`` solves them one
+structure at a time instead). Other samples that change the structure (geometry, masses,
 model form) are grouped by their structural values and each group is assembled once; a plain
 numeric field is checked by itself (``uqspline.rig.check_field``) instead of copying and
 revalidating the whole rig, and the tooth-pair stiffness is kept per geometry for the call.
@@ -116,11 +117,11 @@ def may_be_missing(column: str) -> bool:
     """True for an output column of :data:`NOT_APPLICABLE_OUTPUTS` (a name or a per-coupling prefix)."""
     return column.startswith(NOT_APPLICABLE_OUTPUTS)
 
-# Dotted paths whose change does not need a new assembly (they enter the operating point).
-_FAST_EXACT = {
-    "operating.friction_coefficient", "operating.torque_Nm", "operating.sfd_supply_pressure_gauge_Pa",
-    "sfd.reference_gas_fraction", "sfd.damping_N_s_per_m",
-}
+#: Dotted paths whose change does not need a new assembly (they enter the operating point), with
+#: their slot in :func:`_sample_point` (besides each coupling's clearance and each Q).
+_POINT_FIELDS = {"operating.friction_coefficient": "mu", "operating.torque_Nm": "torque",
+                 "operating.sfd_supply_pressure_gauge_Pa": "supply", "sfd.reference_gas_fraction": "beta0",
+                 "sfd.damping_N_s_per_m": "sfd_direct"}
 BATCH = 64  # samples per batched eigenvalue call (memory: 64 × grid × (2n)² complex)
 # forward already runs with one BLAS thread: call the analysis without re-entering the limit
 # (threadpoolctl's context costs milliseconds, as much as a whole structural sample's search).
@@ -129,7 +130,7 @@ _analyze_batch = analyze_batch.__wrapped__
 
 def _is_fast(path: str) -> bool:
     parts = path.split(".")
-    if path in _FAST_EXACT:
+    if path in _POINT_FIELDS:
         return True
     if len(parts) == 3 and parts[0] == "couplings" and parts[2] == "clearance_m":
         return True
@@ -181,34 +182,27 @@ def _failed_row(couplings, message: str) -> dict:
     return row
 
 
-def _operating_point(model: RigModel, values: Mapping[str, Any], paths: Mapping[str, list[str]]) -> OperatingPoint:
-    """The operating point of one sample: rig defaults with the sample's fast values applied."""
+def _sample_point(model: RigModel, values: Mapping[str, Any], paths: Mapping[str, list[str]]):
+    """One sample's fast values applied to the rig's defaults and checked field by field: (μ, T,
+    clearances, Q values, SFD supply pressure (Pa gauge), reference gas fraction or None, direct
+    SFD damping (N·s/m) or None)."""
     d = model.rig.data
     op = d["operating"]
-    mu = op["friction_coefficient"]
-    torque = op["torque_Nm"]
-    supply = op.get("sfd_supply_pressure_gauge_Pa", 0.0)
+    slot = {"mu": op["friction_coefficient"], "torque": op["torque_Nm"],
+            "supply": op.get("sfd_supply_pressure_gauge_Pa", 0.0), "beta0": None, "sfd_direct": None}
     clear = {c.name: c.clearance_m for c in model.couplings}
     q = {c.name: c.q_N_per_m for c in model.rotor.cross_couplings}
-    beta0 = sfd_direct = None
     for col, value in values.items():
         v = float(value)
         for p in paths[col]:
             parts = p.split(".")
-            if p == "operating.friction_coefficient":
-                mu = v
-            elif p == "operating.torque_Nm":
-                torque = v
-            elif p == "operating.sfd_supply_pressure_gauge_Pa":
-                supply = v
-            elif p == "sfd.reference_gas_fraction":
-                beta0 = v
-            elif p == "sfd.damping_N_s_per_m":
-                sfd_direct = v
+            if p in _POINT_FIELDS:
+                slot[_POINT_FIELDS[p]] = v
             elif parts[0] == "couplings":
                 clear[parts[1]] = v
             elif parts[0] == "cross_couplings":
                 q[parts[1]] = v
+    mu = slot["mu"]
     if not (0.0 <= mu <= 1.5):
         raise ValueError(f"mu (operating.friction_coefficient) must be in [0, 1.5], got {mu!r}")
     for name, c in clear.items():
@@ -217,14 +211,54 @@ def _operating_point(model: RigModel, values: Mapping[str, Any], paths: Mapping[
     for col, value in values.items():
         for p in paths[col]:
             check_field(d, p, float(value))
-    c_sfd, flooded = 0.0, False
-    if model.sfd is not None:
-        c_sfd = float(model.sfd.damping(supply, reference_gas_fraction=beta0, damping_N_s_per_m=sfd_direct))
-        flooded = sfd_direct is None and bool(model.sfd.flooded(supply))
-    elif beta0 is not None or sfd_direct is not None:
+    if model.sfd is None and (slot["beta0"] is not None or slot["sfd_direct"] is not None):
         raise ValueError("the rig has no [sfd] table")
-    return OperatingPoint(mu, torque, tuple(clear[c.name] for c in model.couplings), c_sfd,
-                          tuple(q[c.name] for c in model.rotor.cross_couplings), flooded)
+    return (mu, slot["torque"], tuple(clear[c.name] for c in model.couplings),
+            tuple(q[c.name] for c in model.rotor.cross_couplings), slot["supply"], slot["beta0"], slot["sfd_direct"])
+
+
+def _sfd_states(model: RigModel, supply, beta0=None, direct=None) -> tuple[np.ndarray, np.ndarray]:
+    """SFD damping (N·s/m) and full-film flag at the supply pressures ``supply`` (Pa gauge; an
+    array or one value) with the reference gas fractions ``beta0`` or the direct damping
+    ``direct`` where given."""
+    if model.sfd is None:
+        return np.zeros(np.shape(supply)), np.zeros(np.shape(supply), dtype=bool)
+    c = model.sfd.damping(supply, reference_gas_fraction=beta0, damping_N_s_per_m=direct)
+    flooded = np.zeros(np.shape(supply), dtype=bool) if direct is not None else model.sfd.flooded(supply)
+    return np.broadcast_to(np.asarray(c, dtype=float), np.shape(supply)), np.broadcast_to(flooded, np.shape(supply))
+
+
+def _operating_points(model: RigModel, frame: pd.DataFrame, fast: list[str],
+                      paths: Mapping[str, list[str]]) -> list[OperatingPoint | str]:
+    """Each sample's operating point (rig defaults with its fast values applied), or the message
+    that refuses it; the SFD damping of all of them in one vectorised call (a refused value found
+    there is traced to its sample by solving them one by one)."""
+    columns = {c: frame[c].to_numpy() for c in fast}
+    out: list = []
+    for i in range(len(frame)):
+        try:
+            out.append(_sample_point(model, {c: columns[c][i] for c in fast}, paths))
+        except (ValueError, TypeError) as exc:
+            out.append(str(exc))
+    ok = [i for i, p in enumerate(out) if not isinstance(p, str)]
+    # Every point has the same fields given: a reference gas fraction or a direct damping in all or none.
+    given = lambda k: None if not ok or out[ok[0]][k] is None else np.array([out[i][k] for i in ok], dtype=float)  # noqa: E731
+    try:
+        states = dict(zip(ok, zip(*_sfd_states(model, np.array([out[i][4] for i in ok], dtype=float), given(5), given(6)))))
+    except (ValueError, TypeError):
+        states = {}
+        for i in ok:
+            try:
+                states[i] = _sfd_states(model, *out[i][4:])
+            except (ValueError, TypeError) as exc:
+                out[i] = str(exc)
+    for i, (c_sfd, flooded) in states.items():
+        mu, torque, clear, q = out[i][:4]
+        try:
+            out[i] = OperatingPoint(mu, torque, clear, float(c_sfd), q, bool(flooded))
+        except (ValueError, TypeError) as exc:
+            out[i] = str(exc)
+    return out
 
 
 def _results_rows(model: RigModel, results, ops: list[OperatingPoint], check: ReductionCheck) -> list[dict]:
@@ -269,12 +303,12 @@ def _evaluate_group(model: RigModel, frame: pd.DataFrame, pmap: ParameterMap, fa
     check = next(iter(systems.values())).check
     rows: list[dict | None] = [None] * len(frame)
     ok_idx, ok_ops = [], []
-    for i, (_, sample) in enumerate(frame.iterrows()):
-        try:
-            ok_ops.append(_operating_point(model, {c: sample[c] for c in fast_cols}, pmap.paths))
+    for i, op in enumerate(_operating_points(model, frame, fast_cols, pmap.paths)):
+        if isinstance(op, str):
+            rows[i] = _failed_row(model.couplings, op)
+        else:
+            ok_ops.append(op)
             ok_idx.append(i)
-        except (ValueError, TypeError) as exc:
-            rows[i] = _failed_row(model.couplings, str(exc))
     for start in range(0, len(ok_idx), BATCH):
         idx, ops = ok_idx[start:start + BATCH], ok_ops[start:start + BATCH]
         try:
@@ -310,17 +344,18 @@ def _structural_rig(rig: Rig, values: Mapping[str, Any], pmap: ParameterMap) -> 
     return rig.with_numbers({p: (v.item() if isinstance(v, np.number) else v) for p, v in paths})
 
 
-def _shared_system(model: RigModel, basis: np.ndarray, projectors=()) -> tuple[dict, tuple[np.ndarray, ...]]:
+def _shared_system(model: RigModel, basis: np.ndarray, projectors=(),
+                   assembled: dict | None = None) -> tuple[dict, tuple[np.ndarray, ...]]:
     """The coupling-elastic system of ``model`` on a given Ritz ``basis`` (full coordinates), with
     the stiffness projectors ``projectors`` (full coordinates) as stiffness terms; and those
-    projectors reduced."""
+    projectors reduced. ``assembled``: the assembly cache of :func:`uqspline.physics.model.prepare`."""
     from dataclasses import replace
 
     from uqspline.physics.model import prepare
     from uqspline.physics.stability import first_critical_speed
     from uqspline.physics.state_space import StateBasis
 
-    p = prepare(model, reduced=False)
+    p = prepare(model, reduced=False, assembled=assembled)
     red = p.full.project(basis)
     damper = basis.T @ p.damper_full @ basis
     cross = tuple(basis.T @ P @ basis for P in p.cross_full)
@@ -364,6 +399,7 @@ def _shared_samples(rig, model, frame, pmap, structural, fast, bearings, tooth_c
     from uqspline.physics.assembly import _coupling_stiffness, _with_table1_amplitudes
 
     ok_idx, ops, couplings, stiffness = [], [], [], {b: [] for b in bearings}
+    points = _operating_points(model, frame, fast, pmap.paths)
     for i, (_, sample) in enumerate(frame.iterrows()):
         try:
             data = _structural_rig(rig, {c: sample[c] for c in structural}, pmap).data
@@ -373,7 +409,9 @@ def _shared_samples(rig, model, frame, pmap, structural, fast, bearings, tooth_c
                 kl, ka = _coupling_stiffness(c0.name, t, tooth_cache)
                 cs.append(_with_table1_amplitudes(replace(c0, face_width_m=float(t["face_width_m"]),
                                                           lateral_stiffness_N_per_m=kl, angular_stiffness_N_m_per_rad=ka), t))
-            op = _operating_point(model, {c: sample[c] for c in fast}, pmap.paths)
+            op = points[i]
+            if isinstance(op, str):
+                raise ValueError(op)
         except (ValueError, TypeError, KeyError, RigError) as exc:
             rows[i] = _failed_row(model.couplings, str(exc))
             continue
@@ -395,8 +433,9 @@ def _holds_at(rig, model, basis, n_modes, corner: Mapping[str, float], pmap, too
 
     try:
         m_c = build_model(_structural_rig(rig, corner, pmap), tooth_cache)
-        reference = None if 4 * n_modes >= model.rotor.n_dof else _prepare_all(m_c, True, 2 * n_modes)
-        error = reduction_error(m_c, _shared_system(m_c, basis)[0], reference)
+        assembled: dict = {}  # the corner's structure, assembled once for both systems
+        reference = None if 4 * n_modes >= model.rotor.n_dof else _prepare_all(m_c, True, 2 * n_modes, assembled)
+        error = reduction_error(m_c, _shared_system(m_c, basis, assembled=assembled)[0], reference)
     except Exception:  # noqa: BLE001 - a structure that cannot be solved: the samples go structure by structure
         return False
     return bool(error <= model.reduction_tolerance)
@@ -429,7 +468,7 @@ def _sharing(rig, model, system, frame, ok_idx, structural, pmap, tooth_cache) -
 def _analyze_shared(model, systems, batch, ops, check, shortcuts) -> list[dict]:
     """The rows of the samples of ``batch``, analysed in batches of structures whose scan grids
     have the same length (a failing batch rerun sample by sample)."""
-    from uqspline.physics.model import StabilityEvaluator
+    from uqspline.physics.model import StabilityEvaluator, scan_grid_rad_s
 
     def run(idx):
         part_ops = [ops[j] for j in idx]
@@ -437,8 +476,7 @@ def _analyze_shared(model, systems, batch, ops, check, shortcuts) -> list[dict]:
         return _results_rows(model, _analyze_batch(ev, shortcuts=shortcuts), part_ops, check)
 
     rows: list[dict | None] = [None] * len(ops)
-    probe = StabilityEvaluator(model, OperatingPoints.of(ops), systems, True, structure=batch)
-    lengths = np.array([probe._grid(w).size for w in probe.critical_speeds_rad_s()])
+    lengths = np.array([scan_grid_rad_s(model, w).size for w in batch.first_critical_speed_rad_s])
     for size in np.unique(lengths):
         members = np.flatnonzero(lengths == size)
         for start in range(0, len(members), BATCH):
@@ -505,9 +543,9 @@ def forward(rig: Rig | str, samples: pd.DataFrame, operating_speed_rpm: float | 
         (:class:`uqspline.physics.model.ThresholdShortcuts`; default: every one whose conditions
         hold; ``ThresholdShortcuts(exhaustive=True)`` for the plain search).
     shared_basis : solve structural samples that change only support stiffness and spline face
-        widths as one batch on the nominal structure's checked reduced basis (checked again at
-        the corners of their box; :mod:`uqspline.physics.structures`); False: one structure at a
-        time, each with its own basis.
+        widths as one batch on the nominal structure's checked reduced basis, each sample whose
+        box of octaves has the basis hold at every corner (:mod:`uqspline.physics.structures`);
+        False: one structure at a time, each with its own basis.
     """
     if not isinstance(rig, Rig):
         rig = load_rig(rig)

@@ -32,7 +32,7 @@ from uqspline.util.blas import single_blas_thread
 __all__ = ["NEUTRAL_TOLERANCE", "OperatingPoint", "OperatingPoints", "PreparedSystem", "RPM", "RigModel", "SFDModel",
            "StabilityEvaluator", "StabilityResult", "ThresholdShortcuts", "analyze", "analyze_batch", "build_model", "stability_margin",
            "first_forward_log_decrement", "make_evaluator", "prepare", "prepare_systems", "check_speeds_rad_s", "reduction_error",
-           "rad_s_to_rpm", "rpm_to_rad_s"]
+           "rad_s_to_rpm", "rpm_to_rad_s", "scan_grid_rad_s"]
 
 
 @dataclass(frozen=True)
@@ -313,22 +313,26 @@ class StabilityEvaluator:
         the Coulomb coefficients are singular and thresholds start (§3.1); (S, G) in a
         shared-basis batch, each structure's own (of equal length: ``forward`` batches them so)."""
         if self.structure is None:
-            return self._grid(self.first_critical_speed_rad_s)
-        grids = [self._grid(w) for w in self.critical_speeds_rad_s()]
+            return scan_grid_rad_s(self.model, self.first_critical_speed_rad_s)
+        grids = [scan_grid_rad_s(self.model, w) for w in self.critical_speeds_rad_s()]
         if len({g.size for g in grids}) != 1:
             raise ValueError("the structures of a batch have scan grids of different lengths")
         return np.array(grids)
 
-    def _grid(self, wn: float) -> np.ndarray:
-        lo, hi = self.model.speed_range_rad_s
-        n = max(int(np.ceil((hi - lo) / self.model.scan_step_rad_s)), 2)
-        grid = np.linspace(lo, hi, n + 1)
-        if np.isfinite(wn) and lo < wn < hi:
-            offs = np.array([1e-3, 1e-2])
-            near = np.concatenate([wn * (1 - offs), wn * (1 + offs)])
-            grid = np.concatenate([grid, near[(near > lo) & (near < hi)]])
-        grid = np.unique(grid)
-        return grid[grid > 0]
+
+def scan_grid_rad_s(model: RigModel, wn_rad_s: float) -> np.ndarray:
+    """The scan grid (rad/s) of a structure whose first critical speed is ``wn_rad_s``: uniform
+    at the rig's scan step over its speed range, plus wn × (1 ± 1e-3) and wn × (1 ± 1e-2) inside
+    the range (where the Coulomb coefficients are singular and thresholds start, §3.1)."""
+    lo, hi = model.speed_range_rad_s
+    n = max(int(np.ceil((hi - lo) / model.scan_step_rad_s)), 2)
+    grid = np.linspace(lo, hi, n + 1)
+    if np.isfinite(wn_rad_s) and lo < wn_rad_s < hi:
+        offs = np.array([1e-3, 1e-2])
+        near = np.concatenate([wn_rad_s * (1 - offs), wn_rad_s * (1 + offs)])
+        grid = np.concatenate([grid, near[(near > lo) & (near < hi)]])
+    grid = np.unique(grid)
+    return grid[grid > 0]
 
 
 def make_evaluator(model: RigModel, op=None, reduced: bool = True,
@@ -452,17 +456,15 @@ class StabilityResult:
 def _x0_implied(evaluator: StabilityEvaluator, speeds: np.ndarray):
     """Implied relative eccentricity and X0 amplitude (S, nc) at one speed per sample."""
     model, ops = evaluator.model, evaluator.ops
-    per_row = evaluator.structure is not None  # per-sample couplings: every argument a column (S, 1)
-    col = (lambda a: np.asarray(a)[:, None]) if per_row else (lambda a: a)  # noqa: E731
-    wn = evaluator.critical_speeds_rad_s() if per_row else evaluator.first_critical_speed_rad_s
+    S = len(ops)
+    # Every argument a column (S, 1), as the per-sample fields of a shared-basis batch's couplings.
+    col = lambda a: np.asarray(a, dtype=float)[:, None]  # noqa: E731
     ecc, amp = [], []
     for k in range(len(model.couplings)):
-        e, x0 = x0_implied_state(evaluator.coupling(k), model.form, col(ops.mu), col(ops.torque_Nm), col(speeds), col(wn))
-        if per_row:
-            e, x0 = np.asarray(e)[:, 0], np.asarray(x0)[:, 0]
-        ecc.append(e)
-        amp.append(x0)
-    S = len(ops)
+        e, x0 = x0_implied_state(evaluator.coupling(k), model.form, col(ops.mu), col(ops.torque_Nm), col(speeds),
+                                 col(evaluator.critical_speeds_rad_s()))
+        ecc.append(np.broadcast_to(e, (S, 1))[:, 0])
+        amp.append(np.broadcast_to(x0, (S, 1))[:, 0])
     return (np.stack(ecc, axis=1) if ecc else np.zeros((S, 0))), (np.stack(amp, axis=1) if amp else np.zeros((S, 0)))
 
 

@@ -117,12 +117,10 @@ def first_needed_points(evaluator, grid: np.ndarray) -> tuple[np.ndarray, np.nda
     cl, ca, _, _ = evaluator.coefficients(grid, evaluator._reference(None))
     sample_ok = ((ops.cross_coupling_N_per_m == 0).all(axis=1) & (ops.sfd_damping_N_s_per_m >= 0)
                  & (cl >= 0).all(axis=(1, 2)) & (ca >= 0).all(axis=(1, 2)))
-    if evaluator.structure is None:
-        omega_c = min(b.supercritical_speed_rad_s for b in bounds)
-        first = np.where(sample_ok, int(np.searchsorted(grid, omega_c, side="left")), 0)
-    else:  # each structure's own Ω_c and grid
-        omega_c = evaluator.structure.supercritical_speed_rad_s
-        first = np.where(sample_ok, (np.broadcast_to(grid, (S, grid.shape[-1])) < omega_c[:, None]).sum(axis=1), 0)
+    # Ω_c per sample: the smallest over the coupling states, or each shared-basis structure's own.
+    omega_c = (np.full(S, min(b.supercritical_speed_rad_s for b in bounds)) if evaluator.structure is None
+               else evaluator.structure.supercritical_speed_rad_s)
+    first = np.where(sample_ok, (np.broadcast_to(grid, (S, G)) < omega_c[:, None]).sum(axis=1), 0)
     no_circulation = (sample_ok & (cl == 0).all(axis=(1, 2)) & (ca == 0).all(axis=(1, 2))
                       & (not any(b.has_rotating for b in bounds)))
     return first, no_circulation

@@ -4,7 +4,8 @@ checked eigenvalue solve.
 :class:`StateBasis` writes the state matrix D = [[−M⁻¹C, −M⁻¹K], [I, 0]] as a constant plus a
 sum of coefficient × matrix terms (the speed- and sample-dependent parts of
 :meth:`uqspline.physics.rotor.RotorMatrices.speed_terms`, and the speed tables of the supports),
-so that a batch of (speed, sample) rows costs one ``einsum`` and one batched eigenvalue solve.
+so that a batch of (speed, sample) rows costs two real ``einsum`` (the real and the imaginary
+parts of the top rows, the only ones the terms change) and one batched eigenvalue solve.
 
 Two formulations share it (:mod:`uqspline.physics.rotor`). In complex coordinates (isotropic
 supports) the imaginary part of an eigenvalue is the whirl frequency, positive for forward whirl.
@@ -71,6 +72,20 @@ class StateBasis:
     plane_mass: np.ndarray | None = None  # real formulation: M of one plane, for the whirl direction
     hysteretic_backward: np.ndarray | None = None  # real formulation: the +iηK_e term of the backward part
 
+    def __post_init__(self):
+        # Every term sits in the top rows, [−M⁻¹C_t, −M⁻¹K_t] (the rows [I, 0] are constant), and
+        # most are real or imaginary (gyroscopic and −iΩC_r terms): D is assembled from the top
+        # rows' real and imaginary parts apart, in real arithmetic, each over the terms that have one.
+        n = self.constant.shape[0] // 2
+        terms = self.terms.reshape(-1, 2 * n, 2 * n)
+        if np.any(terms[:, n:, :]):
+            raise ValueError("a state-matrix term must leave the rows [I, 0] of D unchanged")
+        top = terms[:, :n, :]
+        real_terms = np.flatnonzero(np.any(top.real != 0, axis=(1, 2)))
+        imag_terms = np.flatnonzero(np.any(np.imag(top) != 0, axis=(1, 2)))
+        object.__setattr__(self, "_top_parts", (n, real_terms, np.ascontiguousarray(top.real[real_terms]), imag_terms,
+                                                np.ascontiguousarray(np.imag(top)[imag_terms])))
+
     @classmethod
     def from_matrices(cls, m, damper: np.ndarray | None = None, cross: tuple[np.ndarray, ...] | None = None,
                       stiffness: tuple[np.ndarray, ...] = ()) -> "StateBasis":
@@ -109,7 +124,14 @@ class StateBasis:
         """D for rows of (speed (N,), CL (N, nc), CA (N, nc), c_sfd (N,), q (N, nq), stiffness
         changes dk (N, nk)); the hysteretic term enters with ``hysteretic_sign`` = sgn(ω − Ω)
         (see the module docstring of :mod:`uqspline.physics.rotor`)."""
-        D = self.constant + np.einsum("nt,tij->nij", term_coefficients(speed, cl, ca, c_sfd, q, dk), self.terms)
+        coef = term_coefficients(speed, cl, ca, c_sfd, q, dk)
+        n, real_terms, real_parts, imag_terms, imag_parts = self._top_parts
+        D = np.array(np.broadcast_to(self.constant, (coef.shape[0],) + self.constant.shape))
+        top = D[:, :n, :]
+        if real_terms.size:
+            top += np.einsum("nt,tij->nij", coef[:, real_terms], real_parts)
+        if imag_terms.size:
+            top.imag += np.einsum("nt,tij->nij", coef[:, imag_terms], imag_parts)
         if self.support_matrices is not None:
             D = D + np.einsum("nt,tij->nij", support_coefficients(self.support_terms, speed), self.support_matrices)
         if self.hysteretic is not None and hysteretic_sign:

@@ -60,9 +60,6 @@ class StructureBatch:
     first_critical_speed_rad_s: np.ndarray
     supercritical_speed_rad_s: np.ndarray
 
-    def __len__(self) -> int:
-        return len(self.first_critical_speed_rad_s)
-
     def coupling(self, base: SplineCoupling, k: int, rows=None) -> SplineCoupling:
         """Coupling ``k`` with its per-sample fields as column arrays (R, 1) of the ``rows``."""
         fields = self.coupling_fields[k]

@@ -11,7 +11,7 @@ the whirl frequency at the threshold is read there instead of being solved again
 **Tracked refinement.** Once a sample's crossing is bracketed, [a, b] with growth ≤ 0 at a and
 > 0 at b, and one eigenvalue alone is positive at b, the safeguarded secant steps of the
 refinement follow that eigenvalue (:func:`nearest_eigenvalue`: a few batched linear solves of
-the state matrix, about a twentieth of a full eigenvalue problem each here) instead of solving
+the state matrix, about a fifteenth of a full eigenvalue problem each here) instead of solving
 the whole spectrum at every step. A tracked step is accepted only while the eigenvalue stays
 within half its distance from the nearest other eigenvalue at b; otherwise that step is solved in
 full. The final b is solved in full (it gives the whirl frequency as well): the bracket is kept

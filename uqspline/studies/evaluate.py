@@ -47,8 +47,10 @@ from uqspline.studies.store import (
 
 __all__ = ["EvaluationSummary", "evaluate", "default_chunk_size"]
 
-#: Upper bound of the automatic chunk size: rows lost at most per interrupted chunk.
-MAX_AUTO_CHUNK = 100
+#: Upper bound of the automatic chunk size: rows lost at most per interrupted chunk. A model call
+#: has fixed costs (``forward``'s shared structural basis and the checks at its corners, about
+#: 0.3 s on the reference rig): 400 rows make them a small share of a call of a few seconds.
+MAX_AUTO_CHUNK = 400
 
 
 @dataclasses.dataclass(frozen=True)
@@ -95,7 +97,7 @@ class EvaluationSummary:
 
 
 def default_chunk_size(n_rows: int, n_workers: int) -> int:
-    """Rows per chunk when none is given: about four chunks per worker, 1 to 100 rows.
+    """Rows per chunk when none is given: about four chunks per worker, 1 to :data:`MAX_AUTO_CHUNK` rows.
 
     Four chunks per worker balances the load when rows cost different amounts; the upper bound
     keeps the progress bar moving and bounds the work an interruption loses.
