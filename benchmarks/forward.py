@@ -1,7 +1,7 @@
 """Benchmark of the forward function (prints figures; asserts nothing).
 
-    python benchmarks/forward.py            # 300 operating points x 3 rounds, 100 structural, 800 Sobol' rows
-    python benchmarks/forward.py --quick    # 100 x 2, 50, 200
+    python benchmarks/forward.py            # 300 operating points x 3 rounds, 100 structural, 1600 Sobol' rows
+    python benchmarks/forward.py --quick    # 100 x 2, 50, 400
 
 Prints, with the machine's load average before and after (the machine is shared: compare only
 figures taken in the same run):
@@ -134,7 +134,7 @@ def accuracy(uqspline, ThresholdShortcuts, rig, n: int) -> None:
 
 
 def structural(uqspline, ThresholdShortcuts, rig, n: int) -> None:
-    """One call of ``n`` samples (a study's chunk holds up to 100): on the shared basis (the
+    """One call of ``n`` samples (a study's chunk holds up to 400): on the shared basis (the
     default), structure by structure, and exhaustive on the shared basis."""
     samples = structural_samples(rig, n)
     calls = {"shared basis (default)": functools.partial(uqspline.forward, rig),

@@ -99,7 +99,10 @@ def main(argv=None) -> int:
     rows = []
     for i, (_, r) in enumerate(samples.iterrows()):
         model = M.build_model(fwd._structural_rig(rig, {c: r[c] for c in structural}, pmap))
-        op = OperatingPoints.of(fwd._operating_points(model, samples.iloc[[i]], fast, pmap.paths))
+        point = fwd._operating_points(model, samples.iloc[[i]], fast, pmap.paths)[0]
+        if isinstance(point, str):
+            raise ValueError(point)
+        op = OperatingPoints.of([point])
         systems = {"nominal basis": with_nominal_basis(model), "own basis": M.prepare_systems(model),
                    "full order": M.prepare_systems(model, reduced=False)}
         row = {"corner": i < 4}

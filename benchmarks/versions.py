@@ -5,7 +5,7 @@
 Checks REV out in a temporary ``git worktree`` and times, alternately in fresh processes (one BLAS
 thread, CPU time), that version's ``forward`` and the working tree's on the same 300 random
 operating-point samples and 100 structural samples (b1 stiffness and output-end face width vary;
-one call, as a study's chunk of 100) of the reference rig; prints each run with the load average,
+one call of 100 rows, a small study's chunk) of the reference rig; prints each run with the load average,
 then the medians and their ratios.
 """
 from __future__ import annotations

@@ -142,11 +142,15 @@ def test_sfd_states_of_a_call_equal_each_sample_alone(rig):
     samples = pd.DataFrame({"sfd_gas_fraction": rng.uniform(0.9, 1.0, 8), "sfd_supply_pressure_Pa": rng.uniform(0, 4e5, 8),
                             "mu": rng.uniform(0.1, 0.4, 8)})
     samples.loc[3, "sfd_supply_pressure_Pa"] = 0.0
+    samples.loc[5, "mu"] = 2.0  # refused by the field checks: the others' states must keep their rows
     whole = uqspline.forward(rig, samples)
     alone = pd.concat([uqspline.forward(rig, samples.iloc[[i]]) for i in range(len(samples))])
     pd.testing.assert_frame_equal(whole, alone)
+    assert list(whole["status"] == "failed") == [i == 5 for i in range(8)]
     sfd = build_model(rig).sfd
-    for (_, s), c, flooded in zip(samples.iterrows(), whole["sfd_damping_N_s_per_m"], whole["sfd_flooded"]):
+    kept = whole["status"] != "failed"
+    for (_, s), c, flooded in zip(samples[kept].iterrows(), whole.loc[kept, "sfd_damping_N_s_per_m"],
+                                  whole.loc[kept, "sfd_flooded"]):
         assert c == float(sfd.damping(s["sfd_supply_pressure_Pa"], reference_gas_fraction=s["sfd_gas_fraction"]))
         assert flooded == bool(sfd.flooded(s["sfd_supply_pressure_Pa"]))
     assert whole["sfd_flooded"].any() and not whole["sfd_flooded"].all()

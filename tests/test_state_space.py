@@ -1,7 +1,10 @@
 """The state matrix of Eq. 58 assembled from its terms (``StateBasis.state_matrices``)."""
 from __future__ import annotations
 
+import functools
 from pathlib import Path
+
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -13,6 +16,7 @@ from uqspline.physics.state_space import StateBasis, term_coefficients
 RIGS = Path(__file__).parents[1] / "data" / "rigs"
 
 
+@functools.cache
 def _rigs():
     ref = uqspline.load_rig(RIGS / "dai2023.toml")
     real = uqspline.rig.Rig({**ref.data, "model": {**ref.data["model"], "formulation": "real"}}, ref.path)
@@ -49,3 +53,24 @@ def test_a_term_that_changes_the_identity_rows_is_refused():
     bad[0, n, 0] = 1.0
     with pytest.raises(ValueError, match=r"rows \[I, 0\]"):
         StateBasis(constant, bad)
+
+
+def test_stiffness_terms_enter_as_stiffness_changes():
+    """A basis with unit stiffness projectors (the structural samples of a shared basis) gives the
+    state matrix of K + Σ Δk_j P_j; a row with the wrong number of coefficients is refused."""
+    model = build_model(_rigs()["dai2023"])
+    system = make_evaluator(model).elastic
+    red = system.reduced
+    P = red.coupling_lateral[0] + 0.0
+    basis = StateBasis.from_matrices(red, system.damper_reduced, system.cross_reduced, stiffness=(P,))
+    nc, nq = len(model.couplings), len(model.rotor.cross_couplings)
+    args = (np.array([300.0, 450.0]), np.full((2, nc), 3.0), np.full((2, nc), 0.2), np.array([1.0, 2.0]), np.zeros((2, nq)))
+    dk = np.array([[0.0], [2.5e5]])
+    D = basis.state_matrices(*args, dk=dk)
+    stiffer = StateBasis.from_matrices(replace(red, stiffness=red.stiffness + 2.5e5 * P), system.damper_reduced,
+                                       system.cross_reduced)
+    plain = system.basis(True).state_matrices(*args)
+    np.testing.assert_array_equal(D[0], plain[0])
+    np.testing.assert_allclose(D[1], stiffer.state_matrices(*args)[1], rtol=1e-12, atol=1e-9 * np.abs(D[1]).max())
+    with pytest.raises(ValueError, match="term coefficients per row"):
+        system.basis(True).state_matrices(*args, dk=dk)

@@ -238,7 +238,7 @@ def _operating_points(model: RigModel, frame: pd.DataFrame, fast: list[str],
     for i in range(len(frame)):
         try:
             out.append(_sample_point(model, {c: columns[c][i] for c in fast}, paths))
-        except (ValueError, TypeError) as exc:
+        except (ValueError, TypeError, KeyError) as exc:
             out.append(str(exc))
     ok = [i for i, p in enumerate(out) if not isinstance(p, str)]
     # Every point has the same fields given: a reference gas fraction or a direct damping in all or none.

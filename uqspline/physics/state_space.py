@@ -126,7 +126,10 @@ class StateBasis:
         (see the module docstring of :mod:`uqspline.physics.rotor`)."""
         coef = term_coefficients(speed, cl, ca, c_sfd, q, dk)
         n, real_terms, real_parts, imag_terms, imag_parts = self._top_parts
-        D = np.array(np.broadcast_to(self.constant, (coef.shape[0],) + self.constant.shape))
+        if coef.shape[1] != self.terms.shape[0]:
+            raise ValueError(f"{coef.shape[1]} term coefficients per row for a basis of {self.terms.shape[0]} terms")
+        D = np.empty((coef.shape[0],) + self.constant.shape, dtype=np.result_type(self.constant, self.terms))
+        D[:] = self.constant
         top = D[:, :n, :]
         if real_terms.size:
             top += np.einsum("nt,tij->nij", coef[:, real_terms], real_parts)
