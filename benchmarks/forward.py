@@ -8,8 +8,11 @@ figures taken in the same run):
 * CPU ms per operating-point sample (μ, T, clearance, SFD damping; serial, one BLAS thread) with
   every threshold-search shortcut, with none (the exhaustive search), and with each shortcut
   switched off in turn — interleaved rounds, medians — and each shortcut's share of the gain;
+* the cost of one eigenvalue problem of the reduced model's size, and what the problems an
+  operating-point sample solves cost at that price (the floor of the exact search);
 * the agreement of the fast search with the exhaustive one, and of the reduced model with the
-  full-order model (same grid and tolerance, exhaustive), in r/min;
+  full-order model (same grid and tolerance, exhaustive), in r/min; and of a smaller basis
+  (``reduction_tolerance`` 1e-4) with the full-order model;
 * CPU ms per structural sample (b1 stiffness and output-end face width vary in every row), on
   the shared basis and structure by structure;
 * CPU ms per operating-point sample in complex coordinates, in real coordinates (the same rig
@@ -118,6 +121,28 @@ def operating_points(uqspline, ThresholdShortcuts, rig, n: int, rounds: int) -> 
         print(f"    {k:20s} {(t[f'without {k}'] - t['all shortcuts']) / gain:6.1%}")
     same, worst = threshold_agreement(fast, slow)
     print(f"  shortcuts vs exhaustive: statuses equal {same:.1%}, thresholds differ by at most {worst:.4f} r/min")
+    return t["all shortcuts"], float(fast["evaluations"].mean())
+
+
+def eigenvalue_floor(uqspline, rig, ms_per_sample: float, problems_per_sample: float) -> None:
+    """CPU µs of one eigenvalue problem of the reduced model's size (the rig's own operating point
+    over its scan grid, batched), and what the problems a sample solves cost at that price."""
+    from uqspline.physics.model import build_model, make_evaluator
+
+    ev = make_evaluator(build_model(rig))
+    grid = ev.scan_grid()
+    cl, ca, _, _ = ev.coefficients(grid, ev.first_critical_speed_rad_s)
+    ops, G = ev.ops, grid.size
+    D = ev.elastic.basis(True).state_matrices(grid, cl[0], ca[0], np.repeat(ops.sfd_damping_N_s_per_m, G),
+                                              np.repeat(ops.cross_coupling_N_per_m, G, axis=0))
+    D = np.tile(D, (max(1, 600 // G), 1, 1))
+    t = time.process_time()
+    np.linalg.eigvals(D)
+    per = (time.process_time() - t) / len(D)
+    m = D.shape[-1]
+    print(f"eigenvalue problems ({m} x {m} complex, {len(D)} in one batched call): {per * 1e6:.0f} us each; "
+          f"{problems_per_sample:.2f} per operating-point sample -> {problems_per_sample * per * 1e3:.2f} ms of LAPACK "
+          f"alone, of the {ms_per_sample * 1e3:.2f} ms a sample costs")
 
 
 def accuracy(uqspline, ThresholdShortcuts, rig, n: int) -> None:
@@ -131,6 +156,16 @@ def accuracy(uqspline, ThresholdShortcuts, rig, n: int) -> None:
     print(f"reduced model with shortcuts vs full-order model (exhaustive, the rig's grid and tolerance), {n} samples:")
     print(f"  statuses equal {same:.1%}; thresholds differ by at most {worst:.4f} r/min; first critical speed by {dc:.4f} r/min")
     print(f"  full-order exhaustive cost: {t_full * 1e3:.0f} ms per sample")
+    # A looser convergence test picks a smaller basis: cheaper problems, but is it accurate enough?
+    for tol in (1e-4,):
+        loose = uqspline.rig.Rig({**rig.data, "model": {**rig.data.get("model", {}), "reduction_tolerance": tol}}, rig.path)
+        t = time.process_time()
+        out = uqspline.forward(loose, samples)
+        t_loose = (time.process_time() - t) / n
+        same, worst = threshold_agreement(full, out)
+        print(f"  reduction_tolerance {tol:g} (the rig's: {rig.data.get('model', {}).get('reduction_tolerance', 1e-5):g}): "
+              f"model_dof {int(out['model_dof'].iloc[0])} against {int(red['model_dof'].iloc[0])}, statuses equal {same:.1%}, "
+              f"thresholds differ from the full-order model by at most {worst:.4f} r/min, {t_loose * 1e3:.2f} ms per sample")
 
 
 def structural(uqspline, ThresholdShortcuts, rig, n: int) -> None:
@@ -220,7 +255,8 @@ def main(argv=None) -> int:
     uqspline.forward(rig, random_samples(5, seed=0))  # warm-up (imports, first assembly)
     print(f"reference rig {RIG.relative_to(ROOT)}")
     with threadpool_limits(1):
-        operating_points(uqspline, ThresholdShortcuts, rig, n_op, rounds)
+        ms, problems = operating_points(uqspline, ThresholdShortcuts, rig, n_op, rounds)
+        eigenvalue_floor(uqspline, rig, ms, problems)
         accuracy(uqspline, ThresholdShortcuts, rig, n_acc)
         structural(uqspline, ThresholdShortcuts, rig, n_struct)
         formulations(uqspline, rig, n_struct, rounds)
