@@ -124,7 +124,7 @@ def operating_points(uqspline, ThresholdShortcuts, rig, n: int, rounds: int) -> 
     return t["all shortcuts"], float(fast["evaluations"].mean())
 
 
-def eigenvalue_floor(uqspline, rig, ms_per_sample: float, problems_per_sample: float) -> None:
+def eigenvalue_floor(rig, ms_per_sample: float, problems_per_sample: float) -> None:
     """CPU µs of one eigenvalue problem of the reduced model's size (the rig's own operating point
     over its scan grid, batched), and what the problems a sample solves cost at that price."""
     from uqspline.physics.model import build_model, make_evaluator
@@ -157,15 +157,15 @@ def accuracy(uqspline, ThresholdShortcuts, rig, n: int) -> None:
     print(f"  statuses equal {same:.1%}; thresholds differ by at most {worst:.4f} r/min; first critical speed by {dc:.4f} r/min")
     print(f"  full-order exhaustive cost: {t_full * 1e3:.0f} ms per sample")
     # A looser convergence test picks a smaller basis: cheaper problems, but is it accurate enough?
-    for tol in (1e-4,):
-        loose = uqspline.rig.Rig({**rig.data, "model": {**rig.data.get("model", {}), "reduction_tolerance": tol}}, rig.path)
-        t = time.process_time()
-        out = uqspline.forward(loose, samples)
-        t_loose = (time.process_time() - t) / n
-        same, worst = threshold_agreement(full, out)
-        print(f"  reduction_tolerance {tol:g} (the rig's: {rig.data.get('model', {}).get('reduction_tolerance', 1e-5):g}): "
-              f"model_dof {int(out['model_dof'].iloc[0])} against {int(red['model_dof'].iloc[0])}, statuses equal {same:.1%}, "
-              f"thresholds differ from the full-order model by at most {worst:.4f} r/min, {t_loose * 1e3:.2f} ms per sample")
+    tol = 1e-4
+    loose = rig.with_overrides({"model.reduction_tolerance": tol})
+    t = time.process_time()
+    out = uqspline.forward(loose, samples)
+    t_loose = (time.process_time() - t) / n
+    same, worst = threshold_agreement(full, out)
+    print(f"  reduction_tolerance {tol:g} (the rig's: {rig.data.get('model', {}).get('reduction_tolerance', 1e-5):g}): "
+          f"model_dof {int(out['model_dof'].iloc[0])} against {int(red['model_dof'].iloc[0])}, statuses equal {same:.1%}, "
+          f"thresholds differ from the full-order model by at most {worst:.4f} r/min, {t_loose * 1e3:.2f} ms per sample")
 
 
 def structural(uqspline, ThresholdShortcuts, rig, n: int) -> None:
@@ -256,7 +256,7 @@ def main(argv=None) -> int:
     print(f"reference rig {RIG.relative_to(ROOT)}")
     with threadpool_limits(1):
         ms, problems = operating_points(uqspline, ThresholdShortcuts, rig, n_op, rounds)
-        eigenvalue_floor(uqspline, rig, ms, problems)
+        eigenvalue_floor(rig, ms, problems)
         accuracy(uqspline, ThresholdShortcuts, rig, n_acc)
         structural(uqspline, ThresholdShortcuts, rig, n_struct)
         formulations(uqspline, rig, n_struct, rounds)

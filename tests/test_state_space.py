@@ -19,7 +19,7 @@ RIGS = Path(__file__).parents[1] / "data" / "rigs"
 @functools.cache
 def _rigs():
     ref = uqspline.load_rig(RIGS / "dai2023.toml")
-    real = uqspline.rig.Rig({**ref.data, "model": {**ref.data["model"], "formulation": "real"}}, ref.path)
+    real = ref.with_overrides({"model.formulation": "real"})
     return {"dai2023": ref, "dai2023 real": real,
             **{p.stem: uqspline.load_rig(p) for p in sorted(RIGS.glob("*.toml")) if p.stem != "dai2023"}}
 
